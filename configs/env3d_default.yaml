@@ -9,4 +9,5 @@ task:
   max_out_of_plane_um: 200.0
   volume_half_um: 400.0
   min_target_distance_um: 150.0
+  surface_clearance_um: 170.0   # the fiber (radius 120 µm) 50 µm clear of the sample: no contact model
 max_step_um: 40.0

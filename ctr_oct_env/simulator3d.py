@@ -18,6 +18,7 @@ from pydantic import Field
 
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.joints import JointSet, JointSetConfig
+from ctr_oct_env.oct.imager import Episode
 from ctr_oct_env.oct.volume import VolumeConfig, VolumeImager
 from ctr_oct_env.simulator import SimConfig, Simulator
 from ctr_oct_env.tracking3d import Track3DResult, VolumeTracker
@@ -88,12 +89,19 @@ class Simulator3D:
         """True fiber end at ``q`` as [x_px, y_px, out_of_plane_m] (raises KinematicsError)."""
         return self.sim.tip_pixel(q)
 
-    def reset(self, q_start: np.ndarray, rng: np.random.Generator) -> Measurement3D:
-        """Stages at ``q_start``, a new sample, the template from the slice through the tip."""
+    def new_episode(self, rng: np.random.Generator) -> Episode:
+        """Draw the episode's sample (before the task draws its start and target above it)."""
+        return self.sim.imager.new_episode(self.sim.config.sample, rng,
+                                           pool_size=self.sim.config.sample_pool_size)
+
+    def reset(self, q_start: np.ndarray, rng: np.random.Generator,
+              episode: Episode | None = None) -> Measurement3D:
+        """Stages at ``q_start``, the sample ``episode`` (None: a new one), the template from the
+        slice through the tip."""
+        if episode is None:
+            episode = self.new_episode(rng)
         state = self.sim.reset_stages(q_start, rng)
         imager = self.sim.imager
-        episode = imager.new_episode(self.sim.config.sample, rng,
-                                     pool_size=self.sim.config.sample_pool_size)
         self.sim.episode, self.sim.state = episode, state
         tip = imager.tip_pixel(state)
         roi = self.tracker.tracker.template_roi(tip[:2])

@@ -9,9 +9,12 @@ can scan around it).
 
 Starts and targets are drawn in the actuated inputs around home, each input within the range
 that moves the tip ``tip_range_um`` at home (so inputs with slow tip motion get a wide range),
-kept where the tip is in the field (``field_margin_px`` from the edges) and within
-``max_out_of_plane_um`` of the plane; the target is the tip of another such configuration,
-at least ``min_target_distance_um`` from the start.
+kept where the tip is in the field (``field_margin_px`` from the edges), within
+``max_out_of_plane_um`` of the plane and with the fiber end's axis at least
+``surface_clearance_um`` above the sample surface; the target is the tip of another such
+configuration, at least ``min_target_distance_um`` from the start. The clearance exists
+because the simulator has no tissue contact: a fiber pressed into a sample would deform it,
+and the renderer would draw the fiber through it.
 """
 
 from __future__ import annotations
@@ -43,6 +46,11 @@ class Task3DConfig(StrictModel):
     max_out_of_plane_um: float = Field(200.0, gt=0, description="starts/targets |z|, µm")
     volume_half_um: float = Field(400.0, gt=0, description="out_of_volume beyond this |z|, µm")
     min_target_distance_um: float = Field(150.0, ge=0, description="start-target distance, µm")
+    surface_clearance_um: float = Field(
+        170.0, ge=0,
+        description="starts/targets: the fiber end's axis this far above the sample surface "
+        "within ± this laterally, µm (the fiber's 120 µm radius plus 50 µm; 0 disables)",
+    )
     field_margin_px: float = Field(40.0, ge=0, description="starts/targets this far from edges")
     max_tries: int = Field(500, ge=1, description="rejection-sampling budget per draw")
     error_weight_per_um: float = Field(1e-3, gt=0, description="dense reward: -w * error_um")
@@ -128,13 +136,17 @@ class PositioningTask3D:
         caps = np.where(joints.rotary, cfg.max_rotary_range_rad, cfg.max_linear_range_m)
         return np.minimum(cfg.tip_range_um / np.maximum(norms, 1e-30), caps)
 
-    def sample(self, sim: Simulator3D, rng: np.random.Generator, half: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """Start joints (6,) and a reachable target [x_px, y_px, z_m] (see the module doc)."""
+    def sample(self, sim: Simulator3D, rng: np.random.Generator, half: np.ndarray,
+               surface_px: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Start joints (6,) and a reachable target [x_px, y_px, z_m] (see the module doc).
+
+        ``surface_px`` (W,): the episode's sample surface row per column (None: no clearance
+        test, as for a bench without a sample).
+        """
         cfg = self.config
-        _, start_tip, q_start = self._draw(sim, rng, half)
+        _, start_tip, q_start = self._draw(sim, rng, half, surface_px)
         for _ in range(cfg.max_tries):
-            _, tip, _ = self._draw(sim, rng, half)
+            _, tip, _ = self._draw(sim, rng, half, surface_px)
             if np.linalg.norm(self.error_um(start_tip, tip)) >= cfg.min_target_distance_um:
                 return q_start, tip
         raise RuntimeError(
@@ -142,8 +154,20 @@ class PositioningTask3D:
             "widen task.tip_range_um or lower task.min_target_distance_um"
         )
 
-    def _draw(self, sim: Simulator3D, rng: np.random.Generator, half: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def clear_of_surface(self, tip: np.ndarray, surface_px: np.ndarray | None) -> bool:
+        """Whether the tip [x_px, y_px, ...] is ``surface_clearance_um`` above the surface rows
+        ``surface_px`` (W,) over the columns within that distance of it."""
+        clearance = self.config.surface_clearance_um
+        if surface_px is None or clearance == 0.0:
+            return True
+        px_x, px_y = self.scale_um[:2]
+        x = round(float(tip[0]))
+        reach = int(np.ceil(clearance / px_x))
+        below = surface_px[max(x - reach, 0): x + reach + 1]
+        return bool(below.size == 0 or tip[1] + clearance / px_y <= below.min())
+
+    def _draw(self, sim: Simulator3D, rng: np.random.Generator, half: np.ndarray,
+              surface_px: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cfg = self.config
         margin = cfg.field_margin_px
         for _ in range(cfg.max_tries):
@@ -158,9 +182,11 @@ class PositioningTask3D:
                 continue
             inside = (margin <= tip[0] < self.width_px - margin
                       and margin <= tip[1] < self.height_px - margin)  # fmt: skip
-            if inside and abs(tip[2]) * 1e6 <= cfg.max_out_of_plane_um:
+            if (inside and abs(tip[2]) * 1e6 <= cfg.max_out_of_plane_um
+                    and self.clear_of_surface(tip, surface_px)):
                 return u, tip, q
         raise RuntimeError(
-            f"no configuration with the tip in the volume found in {cfg.max_tries} draws; "
-            "check the probe pose or narrow task.tip_range_um"
+            f"no configuration with the tip in the volume and {cfg.surface_clearance_um} µm "
+            f"above the sample found in {cfg.max_tries} draws; check the probe pose, narrow "
+            "task.tip_range_um or lower task.surface_clearance_um"
         )

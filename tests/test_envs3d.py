@@ -99,6 +99,22 @@ def test_observations_in_space_info_complete_and_ends_known() -> None:
     assert info["reason"] == OUT_OF_VOLUME and info["failure"]
 
 
+def test_starts_and_targets_keep_the_fiber_clear_of_the_sample() -> None:
+    env = gym.make("CTROCT3D-Coords-v0", config="randomized")
+    u = env.unwrapped
+    radius_px = 120.0 / u.sim.sim.config.imaging.pixel_size_um[1]
+    for seed in range(12):
+        _, info = env.reset(seed=seed)
+        surface = u.sim.sim.episode.sample.surface_px
+        for point in (info["tip"], info["target"]):
+            x = round(float(point[0]))
+            assert point[1] + radius_px < surface[x - 5 : x + 6].min()  # no contact
+    cfg = {"task": {"surface_clearance_um": 0.0}}
+    assert gym.make("CTROCT3D-Coords-v0", config=cfg).unwrapped.task.clear_of_surface(
+        np.array([10.0, 1e6, 0.0]), surface)  # 0 disables the test
+    assert not u.task.clear_of_surface(np.array([10.0, surface[10] - 1.0, 0.0]), surface)
+
+
 def test_a_true_error_within_tolerance_is_reported_from_the_simulator() -> None:
     env = gym.make("CTROCT3D-Coords-v0")
     _, info = env.reset(seed=3)

@@ -38,8 +38,7 @@ def test_probes_every_input_then_reaches_the_target_in_3d() -> None:
         successes += info["is_success"]
         reached += info["reason"] == "reached" and n > 6
         assert info["reason"] in ("reached", "lost"), info["reason"]
-    # 3 of 4: on the current image model the 3-D servo fails about 1 episode in 12 (docs/3d.md)
-    assert reached >= 3 and successes >= 3
+    assert reached == 4 and successes >= 3  # success: the true error (the stop reads the track)
     jac = servo.status()["jacobian"]
     assert jac.shape == (3, 3) and np.linalg.cond(jac) < 10.0
 

@@ -103,13 +103,15 @@ class CTROCT3DEnv(gym.Env, abc.ABC):
             sim_cfg = sim_cfg.replace(sim=randomized_sim_config(
                 sim_cfg.sim, self.config.randomization, self.np_random))
             self.sim = Simulator3D(sim_cfg)
-        q_start, self.target = self.task.sample(self.sim, self.np_random, self._half)
+        episode = self.sim.new_episode(self.np_random)
+        q_start, self.target = self.task.sample(self.sim, self.np_random, self._half,
+                                                episode.sample.surface_px)
         self._render_seed = int(self.np_random.integers(2**62))
         self._command = self.sim.joints.u(q_start)
         self._trail.clear()
         self.steps = 0
         self.bench_s = 0.0
-        m = self.sim.reset(q_start, self.np_random)
+        m = self.sim.reset(q_start, self.np_random, episode)
         errors = self.task.errors(m, self.target)
         obs = self._observe(m, errors)
         self._remember(m, errors, obs)
