@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field, model_validator
 
-from ctr_oct_env.baselines.visual_servo import ServoConfig, VisualServoPolicy, _Controller
+from ctr_oct_env.baselines.visual_servo import ServoConfig, VisualServoPolicy
 
 __all__ = ["Device3D", "Servo3DConfig", "VisualServo3DPolicy"]
 
@@ -79,21 +79,11 @@ class VisualServo3DPolicy(VisualServoPolicy):
         """Tracked tip and target in µm (centre of the field, plane) from the observation."""
         return obs[0:3] * self._half_um, obs[3:6] * self._half_um
 
-    def _next_action(self, c: _Controller, s: np.ndarray, target: np.ndarray) -> np.ndarray:
-        if c.phase == "probe":
-            if c.schedule:
-                c.probe_steps += 1
-                return c.schedule.pop(0)
-            self._estimate(c)
-        zero = np.zeros(self.n_actions)
-        if c.phase != "servo":
-            return zero
+    def _error(self, s: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
         e_um = s - target
-        if float(np.linalg.norm(e_um)) <= self.config.tolerance_um:
-            c.phase, c.reason = "done", "reached"
-            return zero
-        action = -self._gain(float(np.linalg.norm(e_um))) * (np.linalg.pinv(c.jacobian) @ e_um)
-        if not np.all(np.isfinite(action)):
-            c.phase, c.reason = "stopped", "non-finite command"
-            return zero
-        return np.clip(action, -1.0, 1.0)
+        return e_um, float(np.linalg.norm(e_um))
+
+    @staticmethod
+    def _solve(jacobian: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Ĵ⁺ e: the inverse for k = 3, the least-norm command for k > 3."""
+        return np.linalg.pinv(jacobian) @ e

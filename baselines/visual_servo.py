@@ -206,18 +206,28 @@ class VisualServoPolicy:
                 c.probe_steps += 1
                 return c.schedule.pop(0)
             self._estimate(c)
+        zero = np.zeros(self.n_actions)
         if c.phase != "servo":
-            return np.zeros(2)
-        e_px = (s - target) * self._mask
-        e_um = float(np.linalg.norm(e_px * self._um_per_px))
+            return zero
+        e, e_um = self._error(s, target)
         if e_um <= self.config.tolerance_um:
             c.phase, c.reason = "done", "reached"
-            return np.zeros(2)
-        action = -self._gain(e_um) * np.linalg.solve(c.jacobian, e_px)
+            return zero
+        action = -self._gain(e_um) * self._solve(c.jacobian, e)
         if not np.all(np.isfinite(action)):
             c.phase, c.reason = "stopped", "non-finite command"
-            return np.zeros(2)
+            return zero
         return np.clip(action, -1.0, 1.0)
+
+    def _error(self, s: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
+        """The error s − s* in the units of Ĵ (px, the task's axes) and its norm in µm."""
+        e_px = (s - target) * self._mask
+        return e_px, float(np.linalg.norm(e_px * self._um_per_px))
+
+    @staticmethod
+    def _solve(jacobian: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Ĵ⁻¹ e (Ĵ square and, by the condition guard, well conditioned)."""
+        return np.linalg.solve(jacobian, e)
 
     def _estimate(self, c: _Controller) -> None:
         """Ĵ columns: average of Δs / Δa over the probing moves of each joint."""

@@ -88,7 +88,40 @@ class MeasurementDelay:
         return m if old is m else replace(m, track=old.track, image=old.image)
 
 
-class CTROCTEnv(gym.Env, abc.ABC):
+class MeasuredStep:
+    """The end of ``step()`` every id shares: from the simulator's measurement (or its solver
+    failure) to errors, end, observation, reward and info. An env defines ``_advance`` (the
+    bookkeeping of a move: command, step count, latency or bench time) and ``_goal``."""
+
+    task: Any
+    _last: _Last | None
+
+    def _measured(self, m: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """The step after the simulator measured ``m`` (the vector env batches the part before)."""
+        m = self._advance(m)
+        errors = self.task.errors(m, self._goal())
+        reason = self.task.end_reason(m, errors)
+        obs = self._observe(m, errors)
+        reward = self._reward(obs, errors, reason)
+        self._remember(m, errors, obs)
+        return obs, reward, reason is not None, False, self._info(m, errors, reason)
+
+    def _failed_solve(self, reason: str) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """A solver failure ends the episode on the last measurement (the stages did not move)."""
+        last = self._last
+        assert last is not None, "step() before reset()"
+        obs = copy.deepcopy(last.observation)  # the last observation, as a fresh object
+        reward = self._reward(obs, last.errors, reason)
+        return obs, reward, True, False, self._info(last.measurement, last.errors, reason)
+
+    def _advance(self, m: Any) -> Any:
+        raise NotImplementedError
+
+    def _goal(self) -> np.ndarray:
+        raise NotImplementedError
+
+
+class CTROCTEnv(MeasuredStep, gym.Env, abc.ABC):
     """Base class of the OCT-guided CTR positioning envs (see the subclasses' docstrings)."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -160,17 +193,13 @@ class CTROCTEnv(gym.Env, abc.ABC):
             return self._failed_solve(solver_failure(err))
         return self._measured(m)
 
-    def _measured(self, m: Measurement) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        """The step after the simulator measured ``m`` (the vector env batches the part before)."""
+    def _advance(self, m: Measurement) -> Measurement:
         self._command = self.sim.robot.task_from_q(m.q_commanded)
         self.steps += 1
-        m = self._latency(m)  # the image and track the controller has: latency_frames old
-        errors = self.task.errors(m, self.target_px)
-        reason = self.task.end_reason(m, errors)
-        obs = self._observe(m, errors)
-        reward = self._reward(obs, errors, reason)
-        self._remember(m, errors, obs)
-        return obs, reward, reason is not None, False, self._info(m, errors, reason)
+        return self._latency(m)  # the image and track the controller has: latency_frames old
+
+    def _goal(self) -> np.ndarray:
+        return self.target_px
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array" or self._last is None:
@@ -183,14 +212,6 @@ class CTROCTEnv(gym.Env, abc.ABC):
     def _joint_target(self, action: np.ndarray) -> np.ndarray:
         """Commanded joints after adding the scaled action to the last command."""
         return joint_target(self.config, self._command, action)
-
-    def _failed_solve(self, reason: str) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        """A solver failure ends the episode on the last measurement (the stages did not move)."""
-        last = self._last
-        assert last is not None, "step() before reset()"
-        obs = copy.deepcopy(last.observation)  # the last observation, as a fresh object
-        reward = self._reward(obs, last.errors, reason)
-        return obs, reward, True, False, self._info(last.measurement, last.errors, reason)
 
     def _remember(self, m: Measurement, errors: Errors, obs: Any) -> None:
         self._last = _Last(m, errors, obs)

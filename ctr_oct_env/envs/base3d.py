@@ -8,7 +8,6 @@ Subclasses (:mod:`ctr_oct_env.envs.coords3d`) say what the agent observes. The p
 from __future__ import annotations
 
 import abc
-import copy
 from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
@@ -19,7 +18,7 @@ import numpy as np
 from pydantic import Field
 
 from ctr_oct_env.config import StrictModel
-from ctr_oct_env.envs.base import draw_marks
+from ctr_oct_env.envs.base import MeasuredStep, _Last, draw_marks
 from ctr_oct_env.joints import tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.randomization import RandomizationConfig, randomized_sim_config
@@ -60,7 +59,7 @@ def action_scale(sim: Simulator3D, task: PositioningTask3D, step_um: float) -> n
     return np.minimum(step_um / np.maximum(np.linalg.norm(jac, axis=0), 1e-30), cap)
 
 
-class CTROCT3DEnv(gym.Env, abc.ABC):
+class CTROCT3DEnv(MeasuredStep, gym.Env, abc.ABC):
     """Base class of the 3-D envs (see :class:`~ctr_oct_env.envs.coords3d.Coords3DEnv`)."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -83,7 +82,7 @@ class CTROCT3DEnv(gym.Env, abc.ABC):
                                            dtype=np.float32)
         self.observation_space = self._make_observation_space()
         self._trail: deque[np.ndarray] = deque(maxlen=max(cfg.trail_length, 1))
-        self._last: tuple[Measurement3D, Errors3D, Any] | None = None
+        self._last: _Last | None = None
 
     @abc.abstractmethod
     def _make_observation_space(self) -> gym.spaces.Space: ...
@@ -118,38 +117,18 @@ class CTROCT3DEnv(gym.Env, abc.ABC):
         return obs, self._info(m, errors, None)
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        k = self.sim.joints.k
-        if a.shape != (k,) or not np.all(np.isfinite(a)):
-            raise ValueError(
-                f"action must be {k} finite numbers (Δ{', Δ'.join(self.sim.joints.inputs)}) in "
-                f"[-1, 1], got {np.asarray(action)!r}"
-            )
-        u_target = self._command + np.clip(a, -1.0, 1.0) * self.scale
-        try:
+        u_target = self._input_target(action)  # action → Δ inputs → commanded inputs
+        try:  # stages → kinematics → scene → C-scan stack → 3-D tracker
             m = self.sim.move(self.sim.joints.q(u_target), self.np_random)
         except KinematicsError as err:
-            assert self._last is not None, "step() before reset()"
-            last_m, last_e, last_obs = self._last
-            reason = solver_failure(err)
-            obs = copy.deepcopy(last_obs)
-            return obs, self._reward(obs, last_e, reason), True, False, self._info(
-                last_m, last_e, reason)
-        self._command = self.sim.joints.u(m.q_commanded)
-        self.steps += 1
-        self.bench_s += m.bench_s
-        errors = self.task.errors(m, self.target)
-        reason = self.task.end_reason(m, errors)
-        obs = self._observe(m, errors)
-        reward = self._reward(obs, errors, reason)
-        self._remember(m, errors, obs)
-        return obs, reward, reason is not None, False, self._info(m, errors, reason)
+            return self._failed_solve(solver_failure(err))
+        return self._measured(m)
 
     def render(self) -> np.ndarray | None:
         """The B-scan slice at the tracked depth, target (green), tracked tip and trail."""
         if self.render_mode != "rgb_array" or self._last is None:
             return None
-        m = self._last[0]
+        m = self._last.measurement
         sim = self.sim
         rng = np.random.default_rng([self._render_seed, self.steps])
         scene = sim.volume.slice_scene(sim.sim.state, m.track.z_m)
@@ -157,8 +136,28 @@ class CTROCT3DEnv(gym.Env, abc.ABC):
         return draw_marks(frame, self._trail, self.target, m.track.lost)
 
     # -- pieces --
+    def _input_target(self, action: np.ndarray) -> np.ndarray:
+        """Commanded inputs (k,) after adding the scaled action to the last command."""
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        k = self.sim.joints.k
+        if a.shape != (k,) or not np.all(np.isfinite(a)):
+            raise ValueError(
+                f"action must be {k} finite numbers (Δ{', Δ'.join(self.sim.joints.inputs)}) in "
+                f"[-1, 1], got {np.asarray(action)!r}"
+            )
+        return self._command + np.clip(a, -1.0, 1.0) * self.scale
+
+    def _advance(self, m: Measurement3D) -> Measurement3D:
+        self._command = self.sim.joints.u(m.q_commanded)
+        self.steps += 1
+        self.bench_s += m.bench_s
+        return m
+
+    def _goal(self) -> np.ndarray:
+        return self.target
+
     def _remember(self, m: Measurement3D, errors: Errors3D, obs: Any) -> None:
-        self._last = (m, errors, obs)
+        self._last = _Last(m, errors, obs)
         self._trail.append(m.tracked)
 
     def _info(self, m: Measurement3D, errors: Errors3D, reason: str | None) -> dict[str, Any]:
