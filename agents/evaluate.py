@@ -29,6 +29,7 @@ from ctr_oct_env.agents.config import HELD_OUT_SEED
 from ctr_oct_env.agents.loading import PolicySpec, build_policy, resolve_policy
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import Outcome
+from ctr_oct_env.oct import SAMPLE_PRESETS
 
 DEFAULT_POLICIES: tuple[str, ...] = ("servo", "servo-broyden", "servo-tuned", "ppo", "sac", "pixel")
 BASELINES: tuple[str, ...] = ("servo", "servo-tuned")  # the paper's servo and the tuned one
@@ -37,10 +38,27 @@ CONDITIONS: dict[str, bool] = {"nominal": False, "randomized": True}  # randomiz
 PUBLISHED_FIGURES = ("error_vs_iteration.png", "success_vs_tolerance.png")
 
 
+def sample_conditions(base: Any = None) -> tuple[str, ...]:
+    """``"randomized:<preset>"`` for each sample preset the randomization draws from: the
+    randomized condition with the sample held to that preset (the rest still drawn)."""
+    return tuple(f"randomized:{s}" for s in EnvConfig.from_any(base).randomization.samples)
+
+
 def env_config(base: Any, condition: str) -> EnvConfig:
-    """The base config with the condition's domain randomization on or off."""
+    """The base config with the condition's domain randomization on or off; a condition
+    ``"randomized:<preset>"`` also holds the sample to that preset."""
     cfg = EnvConfig.from_any(base)
-    return cfg.replace(randomization=cfg.randomization.replace(enabled=CONDITIONS[condition]))
+    kind, _, sample = condition.partition(":")
+    held = not sample or (kind == "randomized" and sample in SAMPLE_PRESETS)
+    if kind not in CONDITIONS or not held:
+        raise ValueError(
+            f"unknown condition {condition!r}; choose from {list(CONDITIONS)} or "
+            f"'randomized:<sample>' with a sample of {list(SAMPLE_PRESETS)}"
+        )
+    rnd = cfg.randomization.replace(enabled=CONDITIONS[kind])
+    if sample:
+        rnd = rnd.replace(samples=(sample,))
+    return cfg.replace(randomization=rnd)
 
 
 def make_env(env_id: str, config: EnvConfig, task: str | None) -> gym.Env:
@@ -99,9 +117,8 @@ def evaluate(
         config = base.replace(task=base.task.replace(tolerance_um=tolerance_um))
     if env_id is not None and env_id not in ctr_oct_env.ENV_IDS:
         raise ValueError(f"unknown env {env_id!r}; choose from {list(ctr_oct_env.ENV_IDS)}")
-    unknown = [c for c in conditions if c not in CONDITIONS]
-    if unknown:
-        raise ValueError(f"unknown condition(s) {unknown}; choose from {list(CONDITIONS)}")
+    for cond in conditions:  # a clear error before any episode
+        env_config(config, cond)
     if episodes < 1 and not seeds:
         raise ValueError("--episodes must be at least 1")
     seed_list = list(seeds) if seeds else list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
@@ -221,6 +238,16 @@ def publish_results(result: dict[str, Any], report_dir: Path, command: str, fold
     for fig in PUBLISHED_FIGURES:
         if (report_dir / fig).is_file():
             shutil.copy(report_dir / fig, folder / fig)
+
+
+def publish_samples(result: dict[str, Any], command: str, folder: Path) -> None:
+    """The per-sample block (``eval_samples``): a table for each condition of the run, the
+    nominal one first, then the randomized condition held to each sample preset."""
+    meta, summary = result["meta"], result["summary"]
+    body = describe(meta) + "".join(
+        f"\n{c.replace(':', ', sample ')}:\n\n{table(summary[c])}" for c in meta["conditions"]
+    )
+    publish.write_result("eval_samples", body, command, folder)
 
 
 def tolerance_block(tolerance_um: float) -> str:

@@ -184,9 +184,19 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from ctr_oct_env.agents.evaluate import DEFAULT_POLICIES, evaluate, publish_results
+    from ctr_oct_env.agents.evaluate import (
+        DEFAULT_POLICIES,
+        evaluate,
+        publish_results,
+        publish_samples,
+        sample_conditions,
+    )
 
     conditions = ("nominal",) if args.nominal_only else ("nominal", "randomized")
+    if args.per_sample:
+        if args.nominal_only or args.tolerance_um is not None:
+            raise ValueError("--per-sample takes neither --nominal-only nor --tolerance-um")
+        conditions = ("nominal", *sample_conditions(args.config))
     md, result = evaluate(
         policies=args.policies or DEFAULT_POLICIES,
         env_id=args.env,
@@ -203,6 +213,14 @@ def _evaluate(args: argparse.Namespace) -> int:
     print(f"report written to {args.out}/report.md")
     if args.publish and args.tolerance_um is not None:
         _publish_tolerance(args, result)
+    elif args.publish and args.per_sample:
+        if args.env or args.seeds or args.task or args.config:
+            raise ValueError("--publish takes the default protocol only (no --env, --seeds, ...)")
+        command = f"ctr-oct evaluate --episodes {args.episodes} --per-sample"
+        if args.policies:
+            command += " --policies " + " ".join(args.policies)
+        publish_samples(result, command + " --publish", Path(args.publish))
+        print(f"published eval_samples to {args.publish}/")
     elif args.publish:
         if args.policies or args.env or args.seeds or args.task or args.config or args.nominal_only:
             raise ValueError(
@@ -263,6 +281,12 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         "--publish it writes the eval_xi_<ξ>um block instead of the default ones",
     )
     p.add_argument("--nominal-only", action="store_true", help="skip the randomized condition")
+    p.add_argument(
+        "--per-sample",
+        action="store_true",
+        help="nominal, then the randomized condition held to each sample preset in turn; with "
+        "--publish it writes the eval_samples block",
+    )
     p.add_argument("--out", default="reports/eval", help="report folder")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_publish(p)

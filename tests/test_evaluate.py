@@ -102,6 +102,23 @@ def test_tolerance_sets_the_success_radius(tmp_path):
     assert published == "eval_xi_10um" and (tmp_path / "r" / "eval_xi_10um.md").is_file()
 
 
+def test_per_sample_conditions_hold_the_sample_and_name_bad_ones(tmp_path):
+    assert ev.sample_conditions() == ("randomized:cucumber", "randomized:kiwi", "randomized:grape")
+    cfg = ev.env_config(None, "randomized:grape")
+    assert cfg.randomization.enabled and cfg.randomization.samples == ("grape",)
+    for bad in ("randomized:banana", "nominal:kiwi", "windy"):
+        with pytest.raises(ValueError, match=bad):
+            ev.env_config(None, bad)
+    _, res = ev.evaluate(policies=["servo"], episodes=2, plots=False, progress=False,
+                         conditions=("randomized:grape",), out=tmp_path / "a")  # fmt: skip
+    env = gym.make("CTROCT-Coords-v0", config=ev.env_config(None, "randomized:grape"))
+    env.reset(seed=HELD_OUT_SEED)
+    assert env.unwrapped.sim.config.sample.name == "grape"
+    assert len(res["results"]["randomized:grape"]["servo"]) == 2
+    ev.publish_samples(res, "ctr-oct evaluate --per-sample --publish", tmp_path / "r")
+    assert "randomized, sample grape" in (tmp_path / "r" / "eval_samples.md").read_text()
+
+
 @pytest.mark.parametrize("where", ["reset", "step"])
 def test_one_failing_episode_is_reported_and_does_not_sink_the_run(where, tmp_path, monkeypatch):
     from ctr_oct_env.envs.coords import CoordsEnv

@@ -3,8 +3,10 @@
 Single envs (``gym.make``) of each 3-D id and, in the same run as the reference, the 2-D
 ``CTROCT-Coords-v0``; compliant kinematics, the C-scan stack and the 3-D tracker, resets
 included; a warm-up builds the sample pool and compiles first. Actions follow the fixed smooth
-sweep of ``ctr-oct bench env``. Also the share of a step spent in the stack (rendering and NCC
-of every slice).
+sweep of ``ctr-oct bench env``. Also the 3-D coordinate env in two worker processes
+(``gym.make_vec(..., vectorization_mode="async")``, one per core here: there is no native
+batched 3-D vector env), and the share of a step spent in the stack (rendering and NCC of every
+slice).
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import time
 import gymnasium as gym
 import numpy as np
 
-from ctr_oct_env.bench.env import _single
+from ctr_oct_env.bench.env import SUBPROC_N, _single, _vector
 from ctr_oct_env.registration import ENV3D_IDS
 
 REFERENCE = "CTROCT-Coords-v0"
@@ -36,6 +38,8 @@ def measure(quick: bool = False) -> dict[str, float]:
     steps, warmup = (300, 300) if quick else (3000, 1500)
     fig = {f"{i}_steps_per_s": _single(i, steps, warmup) for i in ENV3D_IDS}
     fig[f"{REFERENCE}_steps_per_s"] = _single(REFERENCE, steps, warmup)
+    fig["async_steps_per_s"] = _vector(ENV3D_IDS[0], "async", SUBPROC_N, steps // SUBPROC_N,
+                                       warmup // SUBPROC_N)
     fig["stack_and_tracking_ms"] = _stack_ms(steps)
     fig["steps"] = float(steps)
     return fig
@@ -49,6 +53,8 @@ def describe(fig: dict[str, float]) -> str:
 
 def _rows(fig: dict[str, float]) -> list[list[str]]:
     rows = [[f"`{i}` (single)", f"{fig[f'{i}_steps_per_s']:,.0f}"] for i in ENV3D_IDS]
+    rows.append([f"`{ENV3D_IDS[0]}` ({SUBPROC_N} worker processes, async, total)",
+                 f"{fig['async_steps_per_s']:,.0f}"])
     rows.append([f"`{REFERENCE}` (single, reference)", f"{fig[f'{REFERENCE}_steps_per_s']:,.0f}"])
     rows.append(["of a 3-D step: C-scan stack + 3-D tracking, ms",
                  f"{fig['stack_and_tracking_ms']:.2f}"])
@@ -58,7 +64,8 @@ def _rows(fig: dict[str, float]) -> list[list[str]]:
 def publish(fig: dict[str, float]) -> dict[str, str]:
     from ctr_oct_env.evaluation import markdown_table
 
-    text = (f"{fig['steps']:.0f} steps per env after a warm-up, resets included, one process "
-            "on this machine.\n\n" + markdown_table(("env", "steps/s"), _rows(fig)))
+    text = (f"{fig['steps']:.0f} steps after a warm-up, resets included, one process per env "
+            "(the async row: its workers' total) on this machine.\n\n"
+            + markdown_table(("env", "steps/s"), _rows(fig)))
     return {"bench_env3d": text}
 
