@@ -7,7 +7,7 @@ CTROCT3D-Coords-v0:
   learning_rate: 0.001
   learning_starts: 1000
   n_envs: 4
-  n_timesteps: 20000
+  n_timesteps: 40000
   normalize: '{''norm_obs'': True, ''norm_reward'': False}'
   policy: MlpPolicy
   policy_kwargs:
