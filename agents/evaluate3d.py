@@ -28,7 +28,10 @@ from ctr_oct_env.stats import estimate
 
 ENV_ID = "CTROCT3D-Coords-v0"
 SHIPPED_3D: dict[str, str] = {"sac3d": "sac_coords3d", "ppo3d": "ppo_coords3d"}
-SERVO_3D_GAIN = 0.3  # the Table-II-style rows (ctr-oct bench servo3d): fewest iterations at ξ
+# The 3-D servo at two gains of the Table-II-style rows (ctr-oct bench servo3d, ξ = 30 µm):
+# λ 0.3, the paper-like setting (success and iterations within the best row's intervals, less
+# bench time than λ 0.6), and λ 0.6, the fewest iterations and the highest success there.
+SERVO_3D_GAINS: dict[str, float] = {"servo3d": 0.3, "servo3d-fast": 0.6}
 CONDITIONS = ("nominal", "randomized")
 CHECK_EPISODES = 5
 
@@ -42,14 +45,14 @@ def env_config(condition: str) -> str:
 
 def available() -> list[str]:
     """The 3-D servo and the shipped 3-D models present in this checkout."""
-    return ["servo3d"] + [n for n, d in SHIPPED_3D.items() if (MODELS_DIR / d / "model.zip")
-                          .is_file()]  # fmt: skip
+    shipped = [n for n, d in SHIPPED_3D.items() if (MODELS_DIR / d / "model.zip").is_file()]
+    return list(SERVO_3D_GAINS) + shipped
 
 
 def make_policy(name: str, env: gym.Env) -> tuple[Any, bool]:
     """(policy with an SB3 ``predict``, whether it is the servo) for ``name`` on ``env``."""
-    if name == "servo3d":
-        return VisualServo3DPolicy.from_env(env, gain=SERVO_3D_GAIN), True
+    if name in SERVO_3D_GAINS:
+        return VisualServo3DPolicy.from_env(env, gain=SERVO_3D_GAINS[name]), True
     path = MODELS_DIR / SHIPPED_3D[name] if name in SHIPPED_3D else Path(name)
     return build_policy(resolve_policy(str(path)), env), False
 
