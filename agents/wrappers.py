@@ -4,7 +4,8 @@
 *tracked* error but the *true* error is outside ξ (``info["is_success"]`` is false): the critic
 then learns what the evaluation counts, a privileged training signal in the spirit of asymmetric
 actor-critic (Pinto et al., RSS 2018). The actor still sees only the tracker's observation, and
-evaluation runs on the unwrapped env.
+evaluation runs on the unwrapped env. :class:`BenchTimeCost` charges a 3-D step its bench
+time, the second cost the 3-D evaluation reports.
 
 A config names it the way rl-zoo3 does, in the env's block:
 ``env_wrapper: ctr_oct_env.agents.wrappers.TrueSuccessBonus`` (``ctr-oct train`` and
@@ -32,6 +33,23 @@ class TrueSuccessBonus(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         reward -= withheld_bonus(info, self.env.unwrapped.config.task.success_bonus)
         return obs, reward, terminated, truncated, info
+
+
+class BenchTimeCost(gym.Wrapper):
+    """Subtract ``cost_per_s`` × the step's bench time (``info["bench_s"]``: stage motion and
+    acquisition on the instrument, s) from the reward of a 3-D env.
+
+    The env's reward counts iterations (a penalty per step on the error); the 3-D evaluation
+    also counts bench time, which the slow out-of-plane stage dominates (a full step of ρ2 costs
+    about half a second). At 1 per s a full ρ2 step costs about what 500 µm of error costs in
+    one step: the agent moves that stage when the out-of-plane error needs it, not by habit.
+    """
+
+    cost_per_s: float = 1.0
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward - self.cost_per_s * float(info["bench_s"]), terminated, truncated, info
 
 
 def vec_true_success_bonus(venv: Any) -> Any:

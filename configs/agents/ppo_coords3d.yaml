@@ -4,7 +4,7 @@
 # per PPO update, as the 2-D config.
 CTROCT3D-Coords-v0:
   n_envs: 8
-  n_timesteps: 60000
+  n_timesteps: 200000
   policy: MlpPolicy
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   env_wrapper: ctr_oct_env.agents.wrappers.TrueSuccessBonus
