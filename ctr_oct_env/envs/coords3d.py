@@ -70,8 +70,9 @@ class Coords3DEnv(CTROCT3DEnv):
     ## Starting State
     Start and target drawn from ``self.np_random`` in the actuated inputs around home
     (:class:`~ctr_oct_env.tasks3d.Task3DConfig`), the tip in the field and within
-    ``max_out_of_plane_um`` of the B-scan plane, ≥ ``min_target_distance_um`` apart; the
-    template is taken at the start, in the slice through the tip.
+    ``max_out_of_plane_um`` of the B-scan plane, the fiber ``surface_clearance_um`` above the
+    episode's sample (no contact model), ≥ ``min_target_distance_um`` apart; the template is
+    taken at the start, in the slice through the tip.
 
     ## Episode End
     Terminated when the tracked 3-D error is within ξ (``"reached"``), on a lost track
