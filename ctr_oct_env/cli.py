@@ -183,7 +183,29 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_train)
 
 
+def _evaluate3d(args: argparse.Namespace) -> int:
+    """``ctr-oct evaluate --env CTROCT3D-Coords-v0``: the 3-D protocol (agents/evaluate3d.py)."""
+    from ctr_oct_env.agents.evaluate3d import ENV_ID, HEADER, evaluate3d, table
+    from ctr_oct_env.evaluation import markdown_table
+
+    unset = {"seeds": None, "task": None, "config": None, "tolerance_um": None, "publish": None,
+             "nominal_only": False, "per_sample": False}  # fmt: skip
+    given = [f"--{k.replace('_', '-')}" for k, v in unset.items() if getattr(args, k) != v]
+    if args.env != ENV_ID or given:
+        raise ValueError(f"the 3-D evaluation runs {ENV_ID} with --policies and --episodes only "
+                         f"(got --env {args.env} {' '.join(given)}); publish with "
+                         "`ctr-oct bench eval3d --publish`")  # fmt: skip
+    if args.episodes < 1:
+        raise ValueError("--episodes must be at least 1")
+    result = evaluate3d(args.policies, args.episodes)
+    for condition, summary in result["summary"].items():
+        print(f"{condition}:\n\n{markdown_table(HEADER, table(summary))}")
+    return 0
+
+
 def _evaluate(args: argparse.Namespace) -> int:
+    if args.env is not None and args.env.startswith("CTROCT3D-"):
+        return _evaluate3d(args)
     from ctr_oct_env.agents.evaluate import (
         DEFAULT_POLICIES,
         evaluate,
@@ -254,7 +276,8 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         "--env",
         default=None,
         help="run every policy on this env id "
-        "(default: each policy's own: servo and Coords agents on CTROCT-Coords-v0)",
+        "(default: each policy's own: servo and Coords agents on CTROCT-Coords-v0); "
+        "CTROCT3D-Coords-v0 runs the 3-D protocol (servo3d, servo3d-fast, sac3d, ...)",
     )
     p.add_argument(
         "--policies",

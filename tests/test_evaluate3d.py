@@ -34,6 +34,18 @@ def test_an_unknown_condition_is_refused() -> None:
         ev.env_config("windy")
 
 
+def test_ctr_oct_evaluate_runs_the_3d_protocol_and_refuses_2d_options(capsys) -> None:
+    from ctr_oct_env import cli
+
+    argv = ["evaluate", "--env", ev.ENV_ID, "--policies", "servo3d-fast", "--episodes", "1"]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "bench time to success" in out and "| servo3d-fast |" in out
+    assert cli.main([*argv, "--publish"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--publish" in err[0] and "ctr-oct bench eval3d" in err[0]
+
+
 SHIPPED = [n for n, d in ev.SHIPPED_3D.items() if (MODELS_DIR / d / "meta.json").is_file()]
 
 
