@@ -46,7 +46,8 @@ def _params(folder: Path, algo: str) -> list[np.ndarray]:
     return [p.detach().numpy().copy() for p in policy.model.policy.parameters()]
 
 
-@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("algo", [pytest.param(a, marks=pytest.mark.slow) if a == "ppo" else a
+                                  for a in ALGOS])  # fmt: skip
 def test_training_runs_end_to_end_and_writes_a_loadable_model(algo, tmp_path):
     from ctr_oct_env.agents.loading import build_policy, resolve_policy
     from ctr_oct_env.agents.train import train
@@ -68,6 +69,7 @@ def test_training_runs_end_to_end_and_writes_a_loadable_model(algo, tmp_path):
     assert (bare.meta["algo"], bare.env_id) == (algo, ENV_OF[algo])
 
 
+@pytest.mark.slow
 def test_cli_train_uses_subprocess_workers_and_resumes(tmp_path):
     cfg_file = tmp_path / "ppo.yaml"
     cfg = tiny("ppo", steps=128, vec_env="subproc")
@@ -87,7 +89,7 @@ def test_cli_train_uses_subprocess_workers_and_resumes(tmp_path):
     assert meta["timesteps"] >= 256 and meta["resumed_from"] == str(checkpoint)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("algo", [pytest.param("ppo", marks=pytest.mark.slow), "sac"])
 def test_same_seed_and_config_give_the_same_model(algo, tmp_path):
     from ctr_oct_env.agents.train import train
 
@@ -144,6 +146,7 @@ def test_importing_the_package_and_the_cli_never_imports_torch_or_ray():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_the_native_vector_env_trains_the_same_model_as_in_process_envs(algo, tmp_path):
     from ctr_oct_env.agents.train import train

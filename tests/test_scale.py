@@ -119,6 +119,7 @@ def test_a_local_ray_listens_on_loopback_only(ray_env, tmp_path) -> None:
     assert all(h in ("127.0.0.1", "[::ffff:127.0.0.1]", "[::1]") for h in hosts), addresses
 
 
+@pytest.mark.slow
 def test_sweep_of_the_servo_writes_a_preset_the_registry_reads(ray_env, tmp_path) -> None:
     out = tmp_path / "sweep"
     args = ["sweep", "servo", "--trials", "3", "--episodes", "4", "--rungs", "2", "--cpus", "1"]
@@ -296,6 +297,7 @@ def _record(agent: str, seed: int, success: float, error: float, steps: float) -
             "train_s": 1.0, "eval_s": 1.0}  # fmt: skip
 
 
+@pytest.mark.slow
 def test_rliable_aggregates_over_runs(tmp_path) -> None:
     spec = benchmark.Spec("t", [benchmark.AgentEntry("ppo", "ppo", "CTROCT-Coords-v0")],
                           [0, 1, 2, 3], conditions=["nominal"], servos=["servo"])  # fmt: skip
