@@ -168,3 +168,16 @@ def test_presets_equal_the_defaults_and_randomize_like_the_2d_preset() -> None:
     assert VolumeConfig.from_any("cscan") == VolumeConfig()
     assert Env3DConfig.from_any("randomized").randomization == EnvConfig.from_any(
         "randomized").randomization
+
+
+def test_bench_time_cost_charges_each_step_its_bench_time() -> None:
+    from ctr_oct_env.agents.wrappers import BenchTimeCost
+
+    plain, charged = gym.make(IDS[0]), BenchTimeCost(gym.make(IDS[0]))
+    plain.reset(seed=5)
+    charged.reset(seed=5)
+    for a in ([0.5, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]):
+        _, r0, *_, info = plain.step(np.array(a, dtype=np.float32))
+        _, r1, *_ = charged.step(np.array(a, dtype=np.float32))
+        assert info["bench_s"] > 0.0
+        assert r1 == pytest.approx(r0 - BenchTimeCost.cost_per_s * info["bench_s"], abs=1e-12)

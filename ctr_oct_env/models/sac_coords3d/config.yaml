@@ -2,6 +2,7 @@ CTROCT3D-Coords-v0:
   batch_size: 256
   buffer_size: 100000
   env_kwargs: {}
+  env_wrapper: ctr_oct_env.agents.wrappers.BenchTimeCost
   gamma: 0.95
   gradient_steps: 1
   learning_rate: 0.001
