@@ -59,6 +59,11 @@ def solver_failure(err: KinematicsError) -> str:
     return f"{SOLVER_FAILURE_PREFIX}{err.reason}"
 
 
+
+class NoStartFound(RuntimeError):
+    """No start or target satisfied the task's rules within ``max_tries`` draws: the simulator
+    (its probe pose, robot or sample) leaves too little of the workspace in view."""
+
 class TaskConfig(StrictModel):
     """Start and target sampling, success tolerance and reward weights."""
 
@@ -192,7 +197,7 @@ class PositioningTask:
             target = np.where(self._mask, tip[:2], start_tip[:2])
             if np.linalg.norm(self.error_um(start_tip, target)) >= cfg.min_target_distance_um:
                 return sim.robot.q_from_task(*start_task), target
-        raise RuntimeError(
+        raise NoStartFound(
             f"no target at >= {cfg.min_target_distance_um} µm found in {cfg.max_tries} draws; "
             "widen task.alpha3_range_rad / task.rho_range_m or lower min_target_distance_um"
         )
@@ -226,7 +231,7 @@ class PositioningTask:
             )
             if inside and abs(tip[2]) <= cfg.max_out_of_plane_m:
                 return task, tip
-        raise RuntimeError(
+        raise NoStartFound(
             f"no configuration with the tip in the field found in {cfg.max_tries} draws; "
             "check the probe pose or narrow task.alpha3_range_rad / task.rho_range_m"
         )

@@ -28,7 +28,7 @@ from pydantic import Field, model_validator
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.joints import tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
-from ctr_oct_env.tasks import OUT_OF_VOLUME, PositioningTask, TaskConfig, is_failure
+from ctr_oct_env.tasks import OUT_OF_VOLUME, NoStartFound, PositioningTask, TaskConfig, is_failure
 
 if TYPE_CHECKING:
     from ctr_oct_env.simulator3d import Measurement3D, Simulator3D
@@ -149,7 +149,7 @@ class PositioningTask3D:
             _, tip, _ = self._draw(sim, rng, half, surface_px)
             if np.linalg.norm(self.error_um(start_tip, tip)) >= cfg.min_target_distance_um:
                 return q_start, tip
-        raise RuntimeError(
+        raise NoStartFound(
             f"no target at >= {cfg.min_target_distance_um} µm found in {cfg.max_tries} draws; "
             "widen task.tip_range_um or lower task.min_target_distance_um"
         )
@@ -185,7 +185,7 @@ class PositioningTask3D:
             if (inside and abs(tip[2]) * 1e6 <= cfg.max_out_of_plane_um
                     and self.clear_of_surface(tip, surface_px)):
                 return u, tip, q
-        raise RuntimeError(
+        raise NoStartFound(
             f"no configuration with the tip in the volume and {cfg.surface_clearance_um} µm "
             f"above the sample found in {cfg.max_tries} draws; check the probe pose, narrow "
             "task.tip_range_um or lower task.surface_clearance_um"

@@ -312,3 +312,26 @@ def test_latency_delays_what_the_agent_sees_not_the_robot(env_id: str) -> None:
         assert_same(obs_late[k], obs_now[k - 2])
     assert_same(obs_late[1], obs_now[0])
     np.testing.assert_array_equal(tracked_late[2:], tracked_now[:-2])
+
+
+@pytest.mark.parametrize("env_id", ["CTROCT-Coords-v0", "CTROCT3D-Coords-v0"])
+def test_a_randomized_draw_with_no_start_in_view_is_drawn_again(env_id, monkeypatch):
+    from ctr_oct_env.tasks import NoStartFound
+
+    env = gym.make(env_id, config="randomized").unwrapped
+    real, sims = env.task.sample, []
+
+    def sample(sim, *args):
+        sims.append(sim)
+        if len(sims) < 3:
+            raise NoStartFound("nothing in view")
+        return real(sim, *args)
+
+    monkeypatch.setattr(env.task, "sample", sample)
+    env.reset(seed=0)
+    assert len(sims) == 3 and len({id(s) for s in sims}) == 3  # a new simulator each time
+    nominal = gym.make(env_id).unwrapped
+    monkeypatch.setattr(nominal.task, "sample", lambda *a: (_ for _ in ()).throw(
+        NoStartFound("nothing in view")))
+    with pytest.raises(NoStartFound, match="nothing in view"):
+        nominal.reset(seed=0)  # a nominal setup that shows no start is a configuration error

@@ -24,9 +24,12 @@ from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.randomization import randomized_sim_config
 from ctr_oct_env.simulator import Measurement, Simulator
-from ctr_oct_env.tasks import Errors, PositioningTask, is_failure, solver_failure
+from ctr_oct_env.tasks import Errors, NoStartFound, PositioningTask, is_failure, solver_failure
 
 ConfigLike = EnvConfig | Mapping[str, Any] | str | Path | None
+# A randomized draw whose probe, robot or sample leaves no start in view is drawn again, this
+# many times, before the reset raises (rare: the ranges are small; a nominal setup raises at once)
+REDRAWS = 10
 
 
 @dataclass(frozen=True)
@@ -168,11 +171,7 @@ class CTROCTEnv(MeasuredStep, gym.Env, abc.ABC):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
-        if self.config.randomization.enabled:
-            self.sim = Simulator(
-                randomized_sim_config(self.config.sim, self.config.randomization, self.np_random)
-            )
-        q_start, self.target_px = self.task.sample(self.sim, self.np_random)
+        q_start, self.target_px = self._draw_episode()
         self._render_seed = int(self.np_random.integers(2**62))
         self._command = self.sim.robot.task_from_q(q_start)
         self._trail.clear()
@@ -184,6 +183,21 @@ class CTROCTEnv(MeasuredStep, gym.Env, abc.ABC):
         obs = self._observe(m, errors)
         self._remember(m, errors, obs)
         return obs, self._info(m, errors, reason=None)
+
+    def _draw_episode(self) -> tuple[np.ndarray, np.ndarray]:
+        """The episode's simulator (randomized if on) and its start joints and target (px)."""
+        for redraw in range(REDRAWS + 1):
+            if self.config.randomization.enabled:
+                cfg = self.config
+                self.sim = Simulator(
+                    randomized_sim_config(cfg.sim, cfg.randomization, self.np_random)
+                )
+            try:
+                return self.task.sample(self.sim, self.np_random)
+            except NoStartFound:
+                if not self.config.randomization.enabled or redraw == REDRAWS:
+                    raise
+        raise AssertionError("unreachable")
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         q_target = self._joint_target(action)  # action → (Δα3, Δρ) → commanded joints

@@ -18,12 +18,13 @@ import numpy as np
 from pydantic import Field
 
 from ctr_oct_env.config import StrictModel
-from ctr_oct_env.envs.base import MeasuredStep, _Last, draw_marks
+from ctr_oct_env.envs.base import REDRAWS, MeasuredStep, _Last, draw_marks
 from ctr_oct_env.joints import tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
+from ctr_oct_env.oct.imager import Episode
 from ctr_oct_env.randomization import RandomizationConfig, randomized_sim_config
 from ctr_oct_env.simulator3d import Measurement3D, Sim3DConfig, Simulator3D
-from ctr_oct_env.tasks import is_failure, solver_failure
+from ctr_oct_env.tasks import NoStartFound, is_failure, solver_failure
 from ctr_oct_env.tasks3d import Errors3D, PositioningTask3D, Task3DConfig
 
 
@@ -97,14 +98,7 @@ class CTROCT3DEnv(MeasuredStep, gym.Env, abc.ABC):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
-        if self.config.randomization.enabled:
-            sim_cfg = self.config.sim
-            sim_cfg = sim_cfg.replace(sim=randomized_sim_config(
-                sim_cfg.sim, self.config.randomization, self.np_random))
-            self.sim = Simulator3D(sim_cfg)
-        episode = self.sim.new_episode(self.np_random)
-        q_start, self.target = self.task.sample(self.sim, self.np_random, self._half,
-                                                episode.sample.surface_px)
+        episode, q_start, self.target = self._draw_episode()
         self._render_seed = int(self.np_random.integers(2**62))
         self._command = self.sim.joints.u(q_start)
         self._trail.clear()
@@ -115,6 +109,24 @@ class CTROCT3DEnv(MeasuredStep, gym.Env, abc.ABC):
         obs = self._observe(m, errors)
         self._remember(m, errors, obs)
         return obs, self._info(m, errors, None)
+
+    def _draw_episode(self) -> tuple[Episode, np.ndarray, np.ndarray]:
+        """The episode's simulator (randomized if on), sample, start joints and target."""
+        for redraw in range(REDRAWS + 1):
+            if self.config.randomization.enabled:
+                sim_cfg = self.config.sim
+                sim_cfg = sim_cfg.replace(sim=randomized_sim_config(
+                    sim_cfg.sim, self.config.randomization, self.np_random))
+                self.sim = Simulator3D(sim_cfg)
+            episode = self.sim.new_episode(self.np_random)
+            try:
+                q_start, target = self.task.sample(self.sim, self.np_random, self._half,
+                                                   episode.sample.surface_px)
+                return episode, q_start, target
+            except NoStartFound:
+                if not self.config.randomization.enabled or redraw == REDRAWS:
+                    raise
+        raise AssertionError("unreachable")
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         u_target = self._input_target(action)  # action → Δ inputs → commanded inputs
