@@ -25,7 +25,7 @@ def servo_path_3d(seed: int = HELD_OUT_SEED, gain: float = 0.3) -> dict[str, np.
         obs, _, terminated, truncated, info = env.step(action)
         path.append(task.error_um(info["tip"], np.zeros(3)))
         first, done = False, terminated or truncated
-    m = env.unwrapped._last[0]
+    m = env.unwrapped._last.measurement
     offsets = env.unwrapped.sim.volume.offsets_m(m.track.z_m) * 1e6
     return {"path_um": np.array(path), "target_um": task.error_um(info["target"], np.zeros(3)),
             "stack": m.stack, "offsets_um": offsets, "reason": info.get("reason", "truncated"),

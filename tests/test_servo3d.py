@@ -59,3 +59,13 @@ def test_an_ill_conditioned_jacobian_stops_the_servo_with_a_reason() -> None:
 def test_broyden_is_refused_in_3d() -> None:
     with pytest.raises(ConfigError, match="broyden"):
         Servo3DConfig(broyden=True)
+
+
+def test_the_volume_figure_shows_a_servo_episode_to_its_end(tmp_path) -> None:
+    from ctr_oct_env.baselines.showcase3d import servo_path_3d, write_volume_figure
+
+    episode = servo_path_3d()
+    assert episode["reason"] == "reached" and episode["path_um"].shape[1] == 3
+    assert episode["stack"].ndim == 3 and len(episode["offsets_um"]) == episode["stack"].shape[0]
+    png = write_volume_figure(tmp_path / "volume3d.png")
+    assert png.is_file() and png.stat().st_size > 10_000
