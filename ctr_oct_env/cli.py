@@ -322,12 +322,10 @@ def _claim(args: argparse.Namespace) -> int:
     from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED
 
     shipped = {**SHIPPED, **SHIPPED_3D}
+    folder = MODELS_DIR / shipped[args.model] if args.model in shipped else Path(args.model)
     if args.run is not None:
-        dest = MODELS_DIR / SHIPPED_3D[args.model] if args.model in SHIPPED_3D else args.model
-        folder = export_model(args.run, dest)
+        folder = export_model(args.run, folder)
         print(f"exported {args.run} to {folder}/")
-    else:
-        folder = MODELS_DIR / shipped[args.model] if args.model in shipped else Path(args.model)
     measure = write_claims_3d if args.model in SHIPPED_3D else write_claims
     claimed = measure(folder, episodes=args.episodes)
     keys = ("success_rate", "success_rate_randomized", "final_error_median_um")

@@ -231,3 +231,17 @@ def test_bootstrap_intervals_bracket_the_estimate():
     assert stats.estimate([], stats.mean).n == 0
     curve = stats.success_curve(np.array([10.0, 40.0, 5.0]), np.array([False, False, True]))
     assert curve[0] == pytest.approx(0.0) and curve[-1] == pytest.approx(2 / 3)
+
+
+@pytest.mark.parametrize(("name", "folder"), [("pixel", "ppo_image"), ("sac3d", "sac_coords3d")])
+def test_claim_from_a_run_exports_into_the_shipped_folder(name, folder, monkeypatch, tmp_path):
+    from ctr_oct_env.agents import evaluate3d, export, loading
+
+    calls = []
+    monkeypatch.setattr(loading, "MODELS_DIR", tmp_path)
+    monkeypatch.setattr(export, "export_model", lambda run, dest: calls.append(dest) or dest)
+    fake = {"success_rate": 1.0, "success_rate_randomized": 1.0, "final_error_median_um": 1.0}
+    monkeypatch.setattr(export, "write_claims", lambda f, episodes: fake)
+    monkeypatch.setattr(evaluate3d, "write_claims_3d", lambda f, episodes: fake)
+    assert cli.main(["claim", name, "--from-run", str(tmp_path / "run")]) == 0
+    assert calls == [tmp_path / folder]

@@ -12,7 +12,7 @@ CTROCT-Image-v0:
   n_envs: 2
   n_epochs: 4
   n_steps: 512
-  n_timesteps: 300000
+  n_timesteps: 100000
   normalize: '{''norm_obs'': False, ''norm_reward'': True}'
   policy: ctr_oct_env.agents.policies.SmallCNNPolicy
   policy_kwargs:
