@@ -11,10 +11,10 @@ from __future__ import annotations
 import abc
 import copy
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import cv2
 import gymnasium as gym
@@ -30,6 +30,7 @@ ConfigLike = EnvConfig | Mapping[str, Any] | str | Path | None
 # A randomized draw whose probe, robot or sample leaves no start in view is drawn again, this
 # many times, before the reset raises (rare: the ranges are small; a nominal setup raises at once)
 REDRAWS = 10
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -91,10 +92,23 @@ class MeasurementDelay:
         return m if old is m else replace(m, track=old.track, image=old.image)
 
 
-class MeasuredStep:
+def with_redraws(draw: Callable[[], T], randomized: bool) -> T:
+    """``draw()`` (a reset's simulator, start and target), drawn again up to ``REDRAWS`` times
+    when a randomized draw leaves no start in view; a nominal setup raises at once."""
+    for _ in range(REDRAWS):
+        try:
+            return draw()
+        except NoStartFound:
+            if not randomized:
+                raise
+    return draw()
+
+
+class MeasuredStep(abc.ABC):
     """The end of ``step()`` every id shares: from the simulator's measurement (or its solver
     failure) to errors, end, observation, reward and info. An env defines ``_advance`` (the
-    bookkeeping of a move: command, step count, latency or bench time) and ``_goal``."""
+    bookkeeping of a move: command, step count, latency or bench time), ``_goal`` and
+    ``_info_extra`` (its positions and costs in ``info``)."""
 
     task: Any
     _last: _Last | None
@@ -117,14 +131,36 @@ class MeasuredStep:
         reward = self._reward(obs, last.errors, reason)
         return obs, reward, True, False, self._info(last.measurement, last.errors, reason)
 
+    def _info(self, m: Any, errors: Any, reason: str | None) -> dict[str, Any]:
+        """What a step reports: true values from the simulator, tracked ones from the image."""
+        info: dict[str, Any] = {
+            "is_success": self.task.is_success(reason, errors),
+            "error_um": errors.true_norm_um,
+            "tracked_error_um": errors.tracked_norm_um,
+            **self._info_extra(m, errors),
+            "score": float(m.track.score),
+            "q": m.q.copy(),
+            "actuator_limited": m.actuator_limited,
+            "failure": is_failure(reason),
+        }
+        if reason is not None:
+            info["reason"] = reason
+        return info
+
+    @abc.abstractmethod
     def _advance(self, m: Any) -> Any:
-        raise NotImplementedError
+        """Bookkeeping of one move; returns the measurement the controller sees."""
 
+    @abc.abstractmethod
     def _goal(self) -> np.ndarray:
-        raise NotImplementedError
+        """The episode's target."""
+
+    @abc.abstractmethod
+    def _info_extra(self, m: Any, errors: Any) -> dict[str, Any]:
+        """The env's own ``info`` entries: tip, tracked tip and target, costs."""
 
 
-class CTROCTEnv(MeasuredStep, gym.Env, abc.ABC):
+class CTROCTEnv(MeasuredStep, gym.Env):
     """Base class of the OCT-guided CTR positioning envs (see the subclasses' docstrings)."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -186,18 +222,16 @@ class CTROCTEnv(MeasuredStep, gym.Env, abc.ABC):
 
     def _draw_episode(self) -> tuple[np.ndarray, np.ndarray]:
         """The episode's simulator (randomized if on) and its start joints and target (px)."""
-        for redraw in range(REDRAWS + 1):
-            if self.config.randomization.enabled:
-                cfg = self.config
+        cfg = self.config
+
+        def draw() -> tuple[np.ndarray, np.ndarray]:
+            if cfg.randomization.enabled:
                 self.sim = Simulator(
                     randomized_sim_config(cfg.sim, cfg.randomization, self.np_random)
                 )
-            try:
-                return self.task.sample(self.sim, self.np_random)
-            except NoStartFound:
-                if not self.config.randomization.enabled or redraw == REDRAWS:
-                    raise
-        raise AssertionError("unreachable")
+            return self.task.sample(self.sim, self.np_random)
+
+        return with_redraws(draw, cfg.randomization.enabled)
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         q_target = self._joint_target(action)  # action → (Δα3, Δρ) → commanded joints
@@ -231,24 +265,13 @@ class CTROCTEnv(MeasuredStep, gym.Env, abc.ABC):
         self._last = _Last(m, errors, obs)
         self._trail.append(m.tracked_px)
 
-    def _info(self, m: Measurement, errors: Errors, reason: str | None) -> dict[str, Any]:
-        """What a step reports: true values from the simulator, tracked ones from the image."""
-        info: dict[str, Any] = {
-            "is_success": self.task.is_success(reason, errors),
-            "error_um": errors.true_norm_um,
-            "tracked_error_um": errors.tracked_norm_um,
+    def _info_extra(self, m: Measurement, errors: Errors) -> dict[str, Any]:
+        return {
             "tip_px": m.tip_px[:2].copy(),
             "out_of_plane_um": float(m.tip_px[2] * 1e6),
             "tracked_px": m.tracked_px,
             "target_px": self.target_px.copy(),
-            "score": float(m.track.score),
-            "q": m.q.copy(),
-            "actuator_limited": m.actuator_limited,
-            "failure": is_failure(reason),
         }
-        if reason is not None:
-            info["reason"] = reason
-        return info
 
     # -- episodes --
     @property

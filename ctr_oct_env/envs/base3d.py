@@ -18,13 +18,13 @@ import numpy as np
 from pydantic import Field
 
 from ctr_oct_env.config import StrictModel
-from ctr_oct_env.envs.base import REDRAWS, MeasuredStep, _Last, draw_marks
+from ctr_oct_env.envs.base import MeasuredStep, _Last, draw_marks, with_redraws
 from ctr_oct_env.joints import tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.oct.imager import Episode
 from ctr_oct_env.randomization import RandomizationConfig, randomized_sim_config
 from ctr_oct_env.simulator3d import Measurement3D, Sim3DConfig, Simulator3D
-from ctr_oct_env.tasks import NoStartFound, is_failure, solver_failure
+from ctr_oct_env.tasks import solver_failure
 from ctr_oct_env.tasks3d import Errors3D, PositioningTask3D, Task3DConfig
 
 
@@ -60,7 +60,7 @@ def action_scale(sim: Simulator3D, task: PositioningTask3D, step_um: float) -> n
     return np.minimum(step_um / np.maximum(np.linalg.norm(jac, axis=0), 1e-30), cap)
 
 
-class CTROCT3DEnv(MeasuredStep, gym.Env, abc.ABC):
+class CTROCT3DEnv(MeasuredStep, gym.Env):
     """Base class of the 3-D envs (see :class:`~ctr_oct_env.envs.coords3d.Coords3DEnv`)."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
@@ -112,21 +112,18 @@ class CTROCT3DEnv(MeasuredStep, gym.Env, abc.ABC):
 
     def _draw_episode(self) -> tuple[Episode, np.ndarray, np.ndarray]:
         """The episode's simulator (randomized if on), sample, start joints and target."""
-        for redraw in range(REDRAWS + 1):
-            if self.config.randomization.enabled:
-                sim_cfg = self.config.sim
-                sim_cfg = sim_cfg.replace(sim=randomized_sim_config(
-                    sim_cfg.sim, self.config.randomization, self.np_random))
-                self.sim = Simulator3D(sim_cfg)
+        cfg = self.config
+
+        def draw() -> tuple[Episode, np.ndarray, np.ndarray]:
+            if cfg.randomization.enabled:
+                sim = randomized_sim_config(cfg.sim.sim, cfg.randomization, self.np_random)
+                self.sim = Simulator3D(cfg.sim.replace(sim=sim))
             episode = self.sim.new_episode(self.np_random)
-            try:
-                q_start, target = self.task.sample(self.sim, self.np_random, self._half,
-                                                   episode.sample.surface_px)
-                return episode, q_start, target
-            except NoStartFound:
-                if not self.config.randomization.enabled or redraw == REDRAWS:
-                    raise
-        raise AssertionError("unreachable")
+            q_start, target = self.task.sample(self.sim, self.np_random, self._half,
+                                               episode.sample.surface_px)
+            return episode, q_start, target
+
+        return with_redraws(draw, cfg.randomization.enabled)
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         u_target = self._input_target(action)  # action → Δ inputs → commanded inputs
@@ -172,26 +169,16 @@ class CTROCT3DEnv(MeasuredStep, gym.Env, abc.ABC):
         self._last = _Last(m, errors, obs)
         self._trail.append(m.tracked)
 
-    def _info(self, m: Measurement3D, errors: Errors3D, reason: str | None) -> dict[str, Any]:
-        """True values from the simulator, tracked ones from the stack, the bench time."""
-        info: dict[str, Any] = {
-            "is_success": self.task.is_success(reason, errors),
-            "error_um": errors.true_norm_um,
-            "tracked_error_um": errors.tracked_norm_um,
+    def _info_extra(self, m: Measurement3D, errors: Errors3D) -> dict[str, Any]:
+        """Per-axis errors, points [x_px, y_px, z_m] and the bench time of the step and episode."""
+        return {
             "error_xyz_um": errors.true_um.copy(),
             "tracked_error_xyz_um": errors.tracked_um.copy(),
             "tip": m.tip.copy(),
             "tracked": m.tracked,
             "target": self.target.copy(),
-            "score": float(m.track.score),
-            "q": m.q.copy(),
-            "actuator_limited": m.actuator_limited,
             "bench_s": float(m.bench_s),
             "imaging_s": float(m.imaging_s),
             "motion_s": float(m.motion_s),
             "episode_bench_s": float(self.bench_s),
-            "failure": is_failure(reason),
         }
-        if reason is not None:
-            info["reason"] = reason
-        return info
