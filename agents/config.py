@@ -38,13 +38,14 @@ from ctr_oct_env.config import ConfigError, preset_text
 ALGOS: tuple[str, ...] = ("ppo", "sac", "td3", "sac-her")
 VEC_ENVS: tuple[str, ...] = ("native", "subproc", "dummy")
 SHORT_NAMES = {"CTROCT-Coords-v0": "coords", "CTROCT-Image-v0": "image", "CTROCT-Goal-v0": "goal",
-               "CTROCT3D-Coords-v0": "coords3d"}
+               "CTROCT3D-Coords-v0": "coords3d", "CTROCT3D-Image-v0": "image3d"}
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "env_wrapper")
 RUN_KEYS = (  # the ctr_oct block; env_kwargs and wrapper are read there too (older configs)
     "seed",
     "env_kwargs",
     "wrapper",
     "pretrain",
+    "distill",
     "eval_freq",
     "eval_episodes",
     "checkpoint_freq",
@@ -75,6 +76,7 @@ class TrainConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     wrapper: str | None = None  # env_wrapper, module.Class (e.g. agents.wrappers.TrueSuccessBonus)
     pretrain: dict[str, Any] | None = None  # pixel encoder pretraining (agents.pretrain)
+    distill: dict[str, Any] | None = None  # DAgger from a teacher before RL (agents.distill)
     eval_freq: int = 5_000  # in total env steps (divided by n_envs for the callback)
     eval_episodes: int = 20
     checkpoint_freq: int = 25_000  # in total env steps

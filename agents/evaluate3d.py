@@ -1,11 +1,13 @@
 """The 3-D evaluation: the 3-D servo and the 3-D agents on the same held-out episodes.
 
-Every policy runs ``CTROCT3D-Coords-v0`` from the same seeds (``HELD_OUT_SEED`` + i, never
-used in training or tuning), on the nominal simulator and with domain randomization (the
-``randomized`` preset's ranges). Per policy and condition: success (ended "reached" with the
-true 3-D error within ξ), iterations to success (probing moves included), **bench time to
-success** (the episode's stage motion and C-scan acquisitions on the instrument, s, from
-``info["episode_bench_s"]``), final true error, failures; 95 % bootstrap intervals.
+Every policy runs the 3-D task from the same seeds (``HELD_OUT_SEED`` + i, never used in
+training or tuning), on the id it observes (the servo and the coordinate agents
+``CTROCT3D-Coords-v0``, the pixel agent ``CTROCT3D-Image-v0``: the same episodes, tested), on
+the nominal simulator and with domain randomization (the ``randomized`` preset's ranges). Per
+policy and condition: success (ended "reached" with the true 3-D error within ξ), iterations to
+success (probing moves included), **bench time to success** (the episode's stage motion and
+C-scan acquisitions on the instrument, s, from ``info["episode_bench_s"]``), final true error,
+failures; 95 % bootstrap intervals.
 
 Shipped 3-D models (:data:`SHIPPED_3D`) carry claims measured here (:func:`write_claims_3d`,
 ``ctr-oct claim sac3d``); ``tests/test_evaluate3d.py`` replays their first episodes.
@@ -27,7 +29,8 @@ from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
 from ctr_oct_env.stats import estimate
 
 ENV_ID = "CTROCT3D-Coords-v0"
-SHIPPED_3D: dict[str, str] = {"sac3d": "sac_coords3d", "ppo3d": "ppo_coords3d"}
+SHIPPED_3D: dict[str, str] = {"sac3d": "sac_coords3d", "ppo3d": "ppo_coords3d",
+                              "pixel3d": "sac_image3d"}
 # The 3-D servo at two gains of the Table-II-style rows (ctr-oct bench servo3d, ξ = 30 µm):
 # λ 0.3, the paper-like setting (success and iterations within the best row's intervals, less
 # bench time than λ 0.6), and λ 0.6, the fewest iterations and the highest success there.
@@ -49,12 +52,20 @@ def available() -> list[str]:
     return list(SERVO_3D_GAINS) + shipped
 
 
+def _path(name: str) -> Path:
+    return MODELS_DIR / SHIPPED_3D[name] if name in SHIPPED_3D else Path(name)
+
+
+def env_id_of(name: str) -> str:
+    """The 3-D id whose observations the policy ``name`` reads."""
+    return ENV_ID if name in SERVO_3D_GAINS else resolve_policy(str(_path(name))).env_id
+
+
 def make_policy(name: str, env: gym.Env) -> tuple[Any, bool]:
     """(policy with an SB3 ``predict``, whether it is the servo) for ``name`` on ``env``."""
     if name in SERVO_3D_GAINS:
         return VisualServo3DPolicy.from_env(env, gain=SERVO_3D_GAINS[name]), True
-    path = MODELS_DIR / SHIPPED_3D[name] if name in SHIPPED_3D else Path(name)
-    return build_policy(resolve_policy(str(path)), env), False
+    return build_policy(resolve_policy(str(_path(name))), env), False
 
 
 def run_policy(name: str, env: gym.Env, seeds: list[int]) -> list[dict[str, Any]]:
@@ -95,8 +106,8 @@ def evaluate3d(policies: list[str] | None = None, episodes: int = 100) -> dict[s
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
     results: dict[str, dict[str, list]] = {c: {} for c in CONDITIONS}
     for condition in CONDITIONS:
-        env = gym.make(ENV_ID, config=env_config(condition))
         for name in names:
+            env = gym.make(env_id_of(name), config=env_config(condition))
             results[condition][name] = run_policy(name, env, seeds)
     summary = {c: {n: summarize(r) for n, r in results[c].items()} for c in CONDITIONS}
     return {"policies": names, "episodes": episodes, "results": results, "summary": summary}
@@ -111,7 +122,7 @@ def write_claims_3d(model_dir: str | Path, episodes: int = 100) -> dict[str, Any
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
     out = {}
     for condition in CONDITIONS:
-        env = gym.make(ENV_ID, config=env_config(condition))
+        env = gym.make(env_id_of(str(folder)), config=env_config(condition))
         out[condition] = run_policy(str(folder), env, seeds)
     nominal, randomized = summarize(out["nominal"]), summarize(out["randomized"])
     check = out["nominal"][:CHECK_EPISODES]

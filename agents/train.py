@@ -235,6 +235,7 @@ def train(
     algo_cls = getattr(sb3, ALGO_CLASSES[cfg.algo])
     kwargs = algo_kwargs(cfg)
     pretrain_log: dict[str, float] | None = None
+    distill_log: dict[str, Any] | None = None
     resume_path = Path(resume) if resume is not None else None
     if resume_path is not None and not resume_path.is_file():
         raise FileNotFoundError(f"--resume: checkpoint {resume_path} not found")
@@ -263,6 +264,8 @@ def train(
             )
             if cfg.pretrain:
                 pretrain_log = _pretrain(model, venv, cfg)
+            if cfg.distill:
+                distill_log = _distill(model, cfg)
         remaining = max(cfg.n_timesteps - model.num_timesteps, 0)
         t0 = time.perf_counter()
         model.learn(
@@ -291,6 +294,7 @@ def train(
         "evaluations": _evaluations(out, eval_wall_s),
         "resumed_from": str(resume_path) if resume_path else None,
         "pretrain": pretrain_log,
+        "distill": distill_log,
         "versions": versions(),
         "torch_threads": 1,
         "n_envs": cfg.n_envs,
@@ -316,6 +320,21 @@ def _pretrain(model: Any, venv: Any, cfg: TrainConfig) -> dict[str, float]:
         for p in model.policy.features_extractor.parameters():
             p.requires_grad_(False)
     return {**log, "freeze": float(freeze)}
+
+
+def _distill(model: Any, cfg: TrainConfig) -> dict[str, Any]:
+    """DAgger from ``cfg.distill["teacher"]`` (a shipped model name or a model path) on one env
+    of the run's id and env_kwargs (agents.distill), before any RL step."""
+    import gymnasium as gym
+
+    from ctr_oct_env.agents.distill import distill
+    from ctr_oct_env.agents.evaluate3d import env_id_of, make_policy
+
+    opts = dict(cfg.distill or {})
+    teacher_name = str(opts.pop("teacher"))
+    env = gym.make(cfg.env_id, **cfg.env_kwargs)
+    teacher, _ = make_policy(teacher_name, gym.make(env_id_of(teacher_name)))
+    return {"teacher": teacher_name, **distill(model, env, teacher, seed=cfg.seed, **opts)}
 
 
 def _has_progress_bar() -> bool:

@@ -36,7 +36,7 @@ from ctr_oct_env.oct import kernels as K
 from ctr_oct_env.simulator import Measurement, Simulator
 from ctr_oct_env.tracking import search_window
 
-__all__ = ["BatchMeasurement", "BatchSimulator"]
+__all__ = ["BatchMeasurement", "BatchSimulator", "BatchStages"]
 
 COMPLIANT, RIGID = 0, 1
 FAILURE_REASONS = {SNAPPING: "snapping", NO_CONVERGENCE: "no_convergence", NON_FINITE: "non_finite"}
@@ -114,13 +114,43 @@ def _images_py(render, roi, full, track_state, tw, th, mx, my, width, height, px
                     fpn[i], lut[i], lut_base[i], lut_shift[i], windows[i][: y1 - y0, : x1 - x0])
 
 
+def _shifted_py(env, shift, direction, roi, width, height, px_x, px_y, rot, origin, tip,
+                node_pos, node_rad, node_count, static_fib, beam, opt, wall_intensity, grow,
+                tex_re, tex_im, tube_band, first_signal, field, bank, oy, ox, nc, ns, fpn, lut,
+                lut_base, lut_shift, out):  # pragma: no cover - numba
+    """Job j: region ``roi[j]`` of env ``env[j]``'s scene moved by ``shift[j]`` into ``out[j]``."""
+    for k in prange(env.shape[0]):
+        j = np.int64(k)
+        i = env[j]
+        count = node_count[i]
+        moved_tip = tip[i] + shift[j]
+        points = node_pos[i][:count] + shift[j]
+        x0, y0, x1, y1 = roi[j, 0], roi[j, 1], roi[j, 2], roi[j, 3]
+        K.render_u8(x0, y0, x1, y1, width, height, px_x, px_y, rot[i], origin[i], moved_tip,
+                    direction[j], points, node_rad[i][:count], static_fib[i], beam[i], opt[i],
+                    wall_intensity[i], grow[i], tex_re[i], tex_im[i], tube_band[i],
+                    first_signal[i], field[i], bank[i], oy[j], ox[j], nc[j], ns[j], fpn[i],
+                    lut[i], lut_base[i], lut_shift[i], out[j, : y1 - y0, : x1 - x0])
+
+
 # Each batched stage compiled twice: over the envs in parallel, and in one thread for a batch
 # too small to pay for waking the other one.
 _physics = njit(cache=True, parallel=True)(_physics_py)
 _images = njit(cache=True, parallel=True)(_images_py)
 _physics_serial = njit(cache=True)(_physics_py)
 _images_serial = njit(cache=True)(_images_py)
+_shifted = njit(cache=True, parallel=True)(_shifted_py)
+_shifted_serial = njit(cache=True)(_shifted_py)
 PARALLEL_FROM = 4  # envs
+
+
+@dataclass
+class BatchStages:
+    """The stages and kinematics of one batched iteration; row i is env i."""
+
+    ok: np.ndarray  # (N,) bool: the env was stepped and its solve succeeded
+    errors: list[KinematicsError | None]  # the failure of each env (None: none, or not stepped)
+    limited: np.ndarray  # (N, 2n) bool: the stage hit a limit
 
 
 @dataclass
@@ -258,6 +288,42 @@ class BatchSimulator:
         """:meth:`Simulator.move` of every ``active`` env at ``q_targets[i]`` (N, 2n)."""
         n = self.num_envs
         lists, s = self._lists, self._scalars
+        stages = self.move_stages(q_targets, active)
+        ok = stages.ok
+        clock = time.perf_counter()
+        oy, ox = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        nc, ns = np.zeros(n, dtype=np.float32), np.zeros(n, dtype=np.float32)
+        for i in np.flatnonzero(ok):  # OCTImager.render's 3 uniforms, after a good solve only
+            oy[i], ox[i], c, sn = self.sims[i].imager._draw(rngs[i])
+            nc[i], ns[i] = c, sn
+        (h, w), px, (tw, th), (mx, my), _ = self._geometry
+        images = _images if n >= PARALLEL_FROM else _images_serial
+        clock = self._tick("draws", clock)
+        images(ok, self._roi, self.full_frame, lists["track_state"], tw, th, mx, my, w, h,
+                px[0], px[1], lists["rot"], lists["origin"], self._tip, self._dir,
+                lists["node_pos"], lists["node_rad"], self._node_count, lists["static_fib"],
+                lists["beam"], lists["opt"], s["wall_intensity"], lists["grow"],
+                lists["tex_re"], lists["tex_im"], s["tube_band"], lists["first_signal"],
+                lists["field"], lists["bank"], oy, ox, nc, ns, lists["fpn"], lists["lut"],
+                s["lut_base"], s["lut_shift"], lists["window"], self._tip_px)  # fmt: skip
+        good = np.flatnonzero(ok)
+        clock = self._tick("images", clock)
+        tracks = self._track(good, self._py["window"])
+        clock = self._tick("tracking", clock)
+        measurements: list[Measurement | None] = [None] * n
+        for i, (image, track) in zip(good, tracks, strict=True):
+            act = self.sims[i].actuators
+            measurements[i] = Measurement(act.q_actual, act.q_commanded,
+                                          bool(stages.limited[i].any()),
+                                          self._tip_px[i].copy(), track, image)  # fmt: skip
+        self._tick("bookkeeping", clock)
+        return BatchMeasurement(ok, stages.errors, measurements)
+
+    def move_stages(self, q_targets: np.ndarray, active: np.ndarray) -> BatchStages:
+        """:meth:`Simulator.move_stages` of every ``active`` env at ``q_targets[i]`` (N, 2n):
+        stages, kinematics, and each solved env's ``sim.state``, in one compiled call."""
+        n = self.num_envs
+        lists, s = self._lists, self._scalars
         targets = np.ascontiguousarray(q_targets, dtype=np.float64)
         noise = np.zeros_like(targets)
         stepped = np.flatnonzero(active)
@@ -272,9 +338,7 @@ class BatchSimulator:
         done, shots = np.zeros(n), np.zeros(n, dtype=np.int64)
         cold = np.zeros(n, dtype=np.bool_)
         active = np.ascontiguousarray(active, dtype=np.bool_)
-        physics, images = (
-            (_physics, _images) if n >= PARALLEL_FROM else (_physics_serial, _images_serial)
-        )
+        physics = _physics if n >= PARALLEL_FROM else _physics_serial
         clock = time.perf_counter()
         physics(active, targets, noise, lists["q_cmd"], lists["q_out"], lists["q_sc"],
                  lists["q_act"], lists["limited"], lists["max_step"], lists["quantum"],
@@ -283,43 +347,48 @@ class BatchSimulator:
                  lists["warm_c"], lists["has_warm"], lists["solver"], s["rigid_spacing"],
                  s["fiber_length"], lists["node_pos"], lists["node_rad"], self._node_count,
                  self._tip, self._dir, status, done, shots, cold)  # fmt: skip
-        clock = self._tick("physics", clock)
         ok = active & (status == OK)
-        oy, ox = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
-        nc, ns = np.zeros(n, dtype=np.float32), np.zeros(n, dtype=np.float32)
-        for i in np.flatnonzero(ok):  # OCTImager.render's 3 uniforms, after a good solve only
-            oy[i], ox[i], c, sn = self.sims[i].imager._draw(rngs[i])
-            nc[i], ns[i] = c, sn
-        (h, w), px, (tw, th), (mx, my), _ = self._geometry
-        clock = self._tick("draws", clock)
-        images(ok, self._roi, self.full_frame, lists["track_state"], tw, th, mx, my, w, h,
-                px[0], px[1], lists["rot"], lists["origin"], self._tip, self._dir,
-                lists["node_pos"], lists["node_rad"], self._node_count, lists["static_fib"],
-                lists["beam"], lists["opt"], s["wall_intensity"], lists["grow"],
-                lists["tex_re"], lists["tex_im"], s["tube_band"], lists["first_signal"],
-                lists["field"], lists["bank"], oy, ox, nc, ns, lists["fpn"], lists["lut"],
-                s["lut_base"], s["lut_shift"], lists["window"], self._tip_px)  # fmt: skip
         errors: list[KinematicsError | None] = [None] * n
         for i in stepped[~ok[stepped]]:
             errors[i] = _error(self.sims[i], status[i], done[i], shots[i], cold[i])
-        good = np.flatnonzero(ok)
         py = self._py
-        clock = self._tick("images", clock)
-        tracks = self._track(good, py["window"])
-        clock = self._tick("tracking", clock)
-        measurements: list[Measurement | None] = [None] * n
-        for i, (image, track) in zip(good, tracks, strict=True):
-            sim = self.sims[i]
+        for i in np.flatnonzero(ok):
             count = self._node_count[i]
-            sim.state = SceneState.of_unit(
+            self.sims[i].state = SceneState.of_unit(
                 self._tip[i].copy(), self._dir[i].copy(), py["node_pos"][i][:count].copy(),
                 py["node_rad"][i][:count].copy())  # fmt: skip
-            act = sim.actuators
-            measurements[i] = Measurement(act._q_act.copy(), act._q_cmd.copy(),
-                                          bool(py["limited"][i].any()),
-                                          self._tip_px[i].copy(), track, image)  # fmt: skip
-        self._tick("bookkeeping", clock)
-        return BatchMeasurement(ok, errors, measurements)
+        self._tick("physics", clock)
+        limited = np.array([py["limited"][i] for i in range(n)])
+        return BatchStages(ok, errors, limited)
+
+    def render_shifted(self, env: np.ndarray, shift_m: np.ndarray, direction: np.ndarray,
+                       roi: np.ndarray, rngs: Sequence[np.random.Generator],
+                       out: np.ndarray) -> None:
+        """Region ``roi[j]`` of env ``env[j]``'s B-scan of its scene translated by
+        ``shift_m[j]`` (base frame, m), with fiber direction ``direction[j]`` (unit), into
+        ``out[j]`` (uint8; rows and columns beyond the region untouched), all J in one parallel
+        compiled call: :meth:`OCTImager.render` of ``state.moved(shift)`` for each, bit for bit
+        (the noise draws from ``rngs[env[j]]`` in the order of j)."""
+        jobs = env.shape[0]
+        clock = time.perf_counter()
+        oy, ox = np.zeros(jobs, dtype=np.int64), np.zeros(jobs, dtype=np.int64)
+        nc, ns = np.zeros(jobs, dtype=np.float32), np.zeros(jobs, dtype=np.float32)
+        for j, i in enumerate(env):
+            oy[j], ox[j], c, sn = self.sims[i].imager._draw(rngs[i])
+            nc[j], ns[j] = c, sn
+        (h, w), px, *_ = self._geometry
+        lists, s = self._lists, self._scalars
+        clock = self._tick("draws", clock)
+        shifted = _shifted if jobs >= PARALLEL_FROM else _shifted_serial
+        shifted(np.ascontiguousarray(env, dtype=np.int64), shift_m, direction,
+                 np.ascontiguousarray(roi, dtype=np.int64), w, h, px[0], px[1], lists["rot"],
+                 lists["origin"], self._tip, lists["node_pos"], lists["node_rad"],
+                 self._node_count, lists["static_fib"], lists["beam"], lists["opt"],
+                 s["wall_intensity"], lists["grow"], lists["tex_re"], lists["tex_im"],
+                 s["tube_band"], lists["first_signal"], lists["field"], lists["bank"], oy, ox,
+                 nc, ns, lists["fpn"], lists["lut"], s["lut_base"], s["lut_shift"],
+                 out)  # fmt: skip
+        self._tick("images", clock)
 
     def _tick(self, stage: str, since: float) -> float:
         """Add the time since ``since`` to ``timings[stage]`` (s); returns now."""

@@ -56,6 +56,8 @@ class Measurement3D:
     stack: np.ndarray  # (n_slices, h, w) uint8: the search window of every slice
     motion_s: float  # bench time of the stage move
     imaging_s: float  # bench time of the acquisition
+    roi: tuple[int, int, int, int]  # the stack's window in the B-scan (x0, y0, x1, y1), px
+    offsets_m: np.ndarray  # (n_slices,) the slices' out-of-plane offsets, m
 
     @property
     def bench_s(self) -> float:
@@ -84,6 +86,11 @@ class Simulator3D:
     @property
     def kinematics(self):
         return self.sim.kinematics
+
+    @property
+    def episode(self) -> Episode | None:
+        """The current episode's sample and fiber texture (None before the first reset)."""
+        return self.sim.episode
 
     def tip(self, q: np.ndarray) -> np.ndarray:
         """True fiber end at ``q`` as [x_px, y_px, out_of_plane_m] (raises KinematicsError)."""
@@ -114,24 +121,49 @@ class Simulator3D:
     def move(self, q_target: np.ndarray, rng: np.random.Generator) -> Measurement3D:
         """One iteration: command, solve, acquire, track (raises KinematicsError on a failure)."""
         act = self.sim.move_stages(q_target)
-        moved = np.abs(act.q_actual - self._q_last) / self._speeds
-        self._q_last = act.q_actual.copy()
-        motion = float(moved.max()) + self.config.speeds.settle_s
+        motion = self.stage_motion_s(act.q_actual)
         return self._measure(act.q_actual, act.q_commanded, bool(np.any(act.limited)), motion,
                              rng)
+
+    def stage_motion_s(self, q_actual: np.ndarray) -> float:
+        """Bench time of the stages' move from where they stood to ``q_actual`` (remembered)."""
+        moved = np.abs(q_actual - self._q_last) / self._speeds
+        self._q_last = np.array(q_actual, dtype=np.float64)
+        return float(moved.max()) + self.config.speeds.settle_s
+
+    def acquisition(self) -> tuple[tuple[int, int, int, int], np.ndarray]:
+        """The next C-scan: the search window (x0, y0, x1, y1) px and the slice offsets (m)."""
+        return self.tracker.search_roi(), self.volume.offsets_m(self.tracker.z_m)
+
+    def acquire(self, rng: np.random.Generator
+                ) -> tuple[np.ndarray, tuple[int, int, int, int], np.ndarray]:
+        """The stack around the last estimate: (stack, window, offsets), see :meth:`acquisition`."""
+        roi, offsets = self.acquisition()
+        stack = self.volume.render_stack(self.sim.episode, self.sim.state, rng,
+                                         self.tracker.z_m, roi)
+        return stack, roi, offsets
 
     def observe(self, rng: np.random.Generator) -> tuple[np.ndarray, Track3DResult, np.ndarray,
                                                          float]:
         """Acquire the stack around the last estimate and track: (stack, track, true tip, s)."""
-        roi = self.tracker.search_roi()
-        offsets = self.volume.offsets_m(self.tracker.z_m)
-        stack = self.volume.render_stack(self.sim.episode, self.sim.state, rng,
-                                         self.tracker.z_m, roi)
-        track = self.tracker.update(stack, roi[:2], offsets)
+        return self.track(*self.acquire(rng))
+
+    def track(self, stack: np.ndarray, roi: tuple[int, int, int, int], offsets_m: np.ndarray
+              ) -> tuple[np.ndarray, Track3DResult, np.ndarray, float]:
+        """Track the tip in ``stack`` acquired over ``roi`` at ``offsets_m``: (stack, track,
+        true tip, acquisition s)."""
+        track = self.tracker.update(stack, roi[:2], offsets_m)
         tip = self.sim.imager.tip_pixel(self.sim.state)
         return stack, track, tip, self.volume.acquisition_s(roi[2] - roi[0])
 
+    def measurement(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
+                    stack: np.ndarray, roi: tuple[int, int, int, int], offsets_m: np.ndarray
+                    ) -> Measurement3D:
+        """The iteration's record: the stages' result, then the stack tracked."""
+        _, track, tip, imaging_s = self.track(stack, roi, offsets_m)
+        return Measurement3D(q, q_cmd, limited, tip, track, stack, motion_s, imaging_s,
+                             tuple(int(v) for v in roi), np.asarray(offsets_m, dtype=np.float64))
+
     def _measure(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
                  rng: np.random.Generator) -> Measurement3D:
-        stack, track, tip, imaging_s = self.observe(rng)
-        return Measurement3D(q, q_cmd, limited, tip, track, stack, motion_s, imaging_s)
+        return self.measurement(q, q_cmd, limited, motion_s, *self.acquire(rng))

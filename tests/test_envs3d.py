@@ -181,3 +181,40 @@ def test_bench_time_cost_charges_each_step_its_bench_time() -> None:
         _, r1, *_ = charged.step(np.array(a, dtype=np.float32))
         assert info["bench_s"] > 0.0
         assert r1 == pytest.approx(r0 - BenchTimeCost.cost_per_s * info["bench_s"], abs=1e-12)
+
+
+def test_image_observation_is_this_steps_stack_and_the_scan_maps() -> None:
+    import cv2
+
+    env, coords = gym.make("CTROCT3D-Image-v0"), gym.make("CTROCT3D-Coords-v0")
+    obs, info = env.reset(seed=2)
+    _, info_c = coords.reset(seed=2)
+    u = env.unwrapped
+    s, n = u.config.image_size_px, u.sim.config.volume.n_slices
+    a = np.array([0.4, -0.3, 0.2], dtype=np.float32)
+    obs, *_, info = env.step(a)
+    *_, info_c = coords.step(a)
+    assert np.array_equal(info["tip"], info_c["tip"]) and info["bench_s"] == info_c["bench_s"]
+    m = u._last.measurement
+    for k in range(n):
+        assert np.array_equal(obs[k], cv2.resize(m.stack[k], (s, s), interpolation=cv2.INTER_AREA))
+    target = info["target"]
+    row, col = np.unravel_index(np.argmax(obs[n]), (s, s))
+    assert abs(col - ((target[0] + 0.5) * s / u.width_px - 0.5)) <= 0.5
+    assert abs(row - ((target[1] + 0.5) * s / u.height_px - 0.5)) <= 0.5
+    half_m = u.config.task.volume_half_um * 1e-6
+    row, col = np.unravel_index(np.argmax(obs[n + 1]), (s, s))
+    assert abs(row - ((target[2] + half_m) * s / (2 * half_m) - 0.5)) <= 0.5
+    x0, y0, _, _ = m.roi  # the scanned window's outline is drawn where the stack was taken
+    assert obs[n][int(y0 * s / u.height_px), int(x0 * s / u.width_px)] >= 96
+
+
+def test_image_id_trains_with_an_sb3_cnn_policy() -> None:
+    from stable_baselines3 import SAC
+
+    env = gym.make("CTROCT3D-Image-v0")
+    model = SAC("CnnPolicy", env, buffer_size=64, learning_starts=8, batch_size=8, seed=0)
+    model.learn(16)
+    obs, _ = env.reset(seed=0)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action)

@@ -53,7 +53,7 @@ SHIPPED = [n for n, d in ev.SHIPPED_3D.items() if (MODELS_DIR / d / "meta.json")
 def test_shipped_3d_models_replay_their_claimed_episodes(name: str) -> None:
     folder = MODELS_DIR / ev.SHIPPED_3D[name]
     check = json.loads((folder / "meta.json").read_text())["claimed"]["check"]
-    env = gym.make(ev.ENV_ID)
+    env = gym.make(ev.env_id_of(str(folder)))  # the pixel agent observes the Image id
     got = ev.run_policy(str(folder), env, check["seeds"])
     assert [r["success"] for r in got] == check["success"], "run `ctr-oct claim` if expected"
     assert [r["steps"] for r in got] == check["steps"]

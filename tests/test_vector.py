@@ -8,7 +8,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import ctr_oct_env  # noqa: F401
-from ctr_oct_env import ENV_IDS
+from ctr_oct_env import ENV3D_IDS, ENV_IDS
 from ctr_oct_env.envs.vector import CTROCTVectorEnv
 
 CONFIGS = {
@@ -54,18 +54,60 @@ def test_native_vector_env_equals_single_envs_with_the_same_seeds(env_id, config
     assert gym.wrappers.TimeLimit.__module__.startswith("gymnasium."), (
         "gymnasium's TimeLimit was replaced (rl_zoo3 does that on import): the reference is off"
     )
-    a, b = native(env_id, n, config=CONFIGS[config]), sync(env_id, n, config=CONFIGS[config])
+    a = assert_native_equals_sync(env_id, CONFIGS[config], n, steps, seed=11, action_seed=0)
     assert a.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
-    assert_same(a.reset(seed=11), b.reset(seed=11))
-    rng = np.random.default_rng(0)
+
+
+def assert_native_equals_sync(env_id: str, config, n: int, steps: int, seed: int,
+                              action_seed: int) -> CTROCTVectorEnv:
+    """Step a native and a sync vector env with the same random actions: equal bit for bit."""
+    a, b = native(env_id, n, config=config), sync(env_id, n, config=config)
+    assert_same(a.reset(seed=seed), b.reset(seed=seed))
+    rng = np.random.default_rng(action_seed)
     ends = 0
     for _ in range(steps):
-        actions = rng.uniform(-1, 1, size=(n, 2)).astype(np.float32)
+        actions = rng.uniform(-1, 1, size=a.action_space.shape).astype(np.float32)
         out_a, out_b = a.step(actions), b.step(actions)
         assert_same(out_a, out_b)
         ends += int(np.sum(out_a[2] | out_a[3]))
     assert ends >= n  # resets happened, and they matched too
     assert a.observation_space == b.observation_space and a.action_space == b.action_space
+    return a
+
+
+@pytest.mark.parametrize(("env_id", "config"), [("CTROCT3D-Coords-v0", None),
+                                               ("CTROCT3D-Goal-v0", "randomized"),
+                                               ("CTROCT3D-Image-v0", "randomized")])
+def test_native_3d_vector_env_equals_single_envs_with_the_same_seeds(env_id, config) -> None:
+    # 110 steps: every env truncates once (randomized: its reset builds a new simulator)
+    assert_native_equals_sync(env_id, config, 4, 110, seed=3, action_seed=1)
+
+
+def test_native_3d_vector_env_ends_one_episode_on_a_solver_failure() -> None:
+    vec = native("CTROCT3D-Coords-v0", 2, autoreset_mode=AutoresetMode.DISABLED)
+    single = gym.make("CTROCT3D-Coords-v0")
+    vec.reset(seed=5)
+    single.reset(seed=6)
+    for kin in (vec.unwrapped.envs[1].sim.kinematics, single.unwrapped.sim.kinematics):
+        kin.max_shots = 0  # every further solve of env 1 fails: "no_convergence"
+    vec.unwrapped._batch.adopt(1, vec.unwrapped.envs[1].sim)
+    actions = np.full((2, 3), 0.1, dtype=np.float32)
+    obs, rewards, terms, _, infos = vec.step(actions)
+    assert terms.tolist() == [False, True]
+    assert infos["reason"][1] == "kinematics:no_convergence"
+    o, r, term, _, _ = single.step(actions[1])
+    assert_same(obs[1], o)
+    assert rewards[1] == r and term
+    with pytest.raises(ValueError, match="the 3-D ids take no task"):
+        native("CTROCT3D-Coords-v0", 2, task="xy")
+    with pytest.raises(ValueError, match=r"actions must have shape \(2, 3\)"):
+        vec.step(np.zeros((2, 2), dtype=np.float32))
+    vec.close()
+
+
+def test_every_id_has_a_native_vector_env() -> None:
+    for env_id in ENV_IDS + ENV3D_IDS:
+        assert gym.spec(env_id).vector_entry_point is not None, env_id
 
 
 def test_a_solver_failure_ends_one_episode_not_the_batch() -> None:

@@ -43,6 +43,7 @@ class Env3DConfig(StrictModel):
     task: Task3DConfig = Field(default_factory=Task3DConfig)
     randomization: RandomizationConfig = Field(default_factory=RandomizationConfig)
     max_step_um: float = Field(40.0, gt=0, le=150, description="tip motion at |a| = 1, µm")
+    image_size_px: int = Field(64, ge=36, le=256, description="Image id: side of each channel, px")
     trail_length: int = Field(30, ge=0, description="render: tracked positions drawn")
 
 
@@ -126,9 +127,9 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         return with_redraws(draw, cfg.randomization.enabled)
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        u_target = self._input_target(action)  # action → Δ inputs → commanded inputs
+        q_target = self._joint_target(action)  # action → Δ inputs → commanded joints
         try:  # stages → kinematics → scene → C-scan stack → 3-D tracker
-            m = self.sim.move(self.sim.joints.q(u_target), self.np_random)
+            m = self.sim.move(q_target, self.np_random)
         except KinematicsError as err:
             return self._failed_solve(solver_failure(err))
         return self._measured(m)
@@ -145,6 +146,10 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         return draw_marks(frame, self._trail, self.target, m.track.lost)
 
     # -- pieces --
+    def _joint_target(self, action: np.ndarray) -> np.ndarray:
+        """Commanded joints (6,) rad, m: the actuated inputs moved by the scaled action."""
+        return self.sim.joints.q(self._input_target(action))
+
     def _input_target(self, action: np.ndarray) -> np.ndarray:
         """Commanded inputs (k,) after adding the scaled action to the last command."""
         a = np.asarray(action, dtype=np.float64).reshape(-1)

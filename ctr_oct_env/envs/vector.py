@@ -29,7 +29,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 
 from ctr_oct_env.batch import BatchSimulator
-from ctr_oct_env.envs.base import ConfigLike, CTROCTEnv
+from ctr_oct_env.envs.base import ConfigLike
 from ctr_oct_env.envs.coords import CoordsEnv
 from ctr_oct_env.envs.goal import GoalEnv
 from ctr_oct_env.envs.image import ImageEnv
@@ -46,7 +46,7 @@ class CTROCTVectorEnv(VectorEnv):
         "autoreset_mode": AutoresetMode.SAME_STEP,
         "render_modes": [],
     }
-    env_class: ClassVar[type[CTROCTEnv]]
+    env_class: ClassVar[type[Any]]  # a CTROCTEnv (3-D: a CTROCT3DEnv) subclass
 
     def __init__(
         self,
@@ -69,7 +69,7 @@ class CTROCTVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
-        self.envs = [self.env_class(config=config, task=task) for _ in range(self.num_envs)]
+        self.envs = [self._make_env(config, task) for _ in range(self.num_envs)]
         first = self.envs[0]
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
@@ -78,7 +78,7 @@ class CTROCTVectorEnv(VectorEnv):
         self._obs = create_empty_array(self.single_observation_space, self.num_envs)
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._needs_reset = np.ones(self.num_envs, dtype=np.bool_)
-        self._batch: BatchSimulator | None = None
+        self._batch: Any = None  # BatchSimulator (3-D: BatchSimulator3D), after the first reset
         self.reset_s = 0.0  # s spent in sub-env resets (the profile of ctr-oct bench env)
         # per env, for adapters that want SB3-style infos: the info of the last step (of the new
         # episode after an autoreset) and, for an env that ended this step, its last obs/info
@@ -118,7 +118,8 @@ class CTROCTVectorEnv(VectorEnv):
         actions = np.asarray(actions)
         if actions.shape != self.action_space.shape:
             raise ValueError(
-                f"actions must have shape {self.action_space.shape} (num_envs, 2), got "
+                f"actions must have shape {self.action_space.shape} (num_envs, "
+                f"{self.single_action_space.shape[0]}), got "
                 f"{actions.shape}"
             )
         active = np.asarray(active, dtype=np.bool_)
@@ -178,13 +179,20 @@ class CTROCTVectorEnv(VectorEnv):
         self.last_infos[i] = info
         if self._batch is None:
             if all(e.sim.episode is not None for e in self.envs):
-                self._batch = BatchSimulator([e.sim for e in self.envs], env.needs_full_frame)
+                self._batch = self._make_batch()
         elif self._batch.sims[i] is not env.sim:
             self._batch.adopt(i, env.sim)  # randomization built a new simulator
         else:
             self._batch.refresh_episode(i)
         self.reset_s += time.perf_counter() - t0
         return obs, info
+
+    def _make_env(self, config: ConfigLike, task: str | None) -> Any:
+        return self.env_class(config=config, task=task)
+
+    def _make_batch(self) -> Any:
+        """The batched simulator of the sub-envs (after each has been reset once)."""
+        return BatchSimulator([e.sim for e in self.envs], self.envs[0].needs_full_frame)
 
     def _write_obs(self, env_obs: list[Any], mask: np.ndarray) -> None:
         if mask.all():

@@ -1,0 +1,95 @@
+"""DAgger: a pixel policy trained to act as a coordinate teacher does (Ross et al., AISTATS 2011).
+
+The 3-D pixel agent (``CTROCT3D-Image-v0``) learns from pixels by imitation rather than by RL
+from scratch (a CNN SAC from pixels costs ~0.4 s per gradient step on this machine's CPU). The
+teacher is a shipped coordinate agent (``sac3d``, which reads the tracker's numbers); its
+observation at each step is rebuilt from the step's public ``info`` (the tracked tip, the target,
+the tracked error and the NCC score: what ``CTROCT3D-Coords-v0`` observes at the same state).
+
+Round 0 rolls the teacher and records (pixels, teacher action); every later round rolls the
+student (the pixel policy) and records the teacher's action on the states the student visits;
+after each round the student's actor is fitted to all pairs so far (mean squared error of its
+deterministic action). The trained agent acts on pixels only: the teacher is used in training.
+The episodes' seeds are the training seeds ``seed + k``; held-out seeds are never touched.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ctr_oct_env.envs.coords3d import coords3d_observation
+
+
+def teacher_observation(env: gym.Env, info: dict[str, Any]) -> np.ndarray:
+    """The ``CTROCT3D-Coords-v0`` observation of the state ``info`` reports."""
+    return coords3d_observation(env.unwrapped, info["tracked"], info["target"],
+                                info["tracked_error_xyz_um"], info["score"])
+
+
+def collect(env: gym.Env, teacher: Any, student: Any | None, samples: int, seed: int
+            ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+    """``samples`` (observation, teacher action) pairs from episodes the ``student`` drives
+    (None: the teacher drives); episode k is seeded ``seed + k``."""
+    obs_list, actions = [], []
+    episodes = successes = 0
+    while len(obs_list) < samples:
+        obs, info = env.reset(seed=seed + episodes)
+        episodes += 1
+        done = False
+        while not done and len(obs_list) < samples:
+            label, _ = teacher.predict(teacher_observation(env, info), deterministic=True)
+            obs_list.append(obs)
+            actions.append(np.asarray(label, dtype=np.float32))
+            act = label if student is None else student.predict(obs, deterministic=True)[0]
+            obs, _, terminated, truncated, info = env.step(act)
+            done = terminated or truncated
+        successes += bool(done and info["is_success"])
+    stats = {"episodes": float(episodes), "success_rate": successes / max(episodes, 1)}
+    return np.stack(obs_list), np.stack(actions), stats
+
+
+def fit_actor(model: Any, obs: np.ndarray, actions: np.ndarray, epochs: int, lr: float,
+              batch_size: int, seed: int) -> float:
+    """Fit ``model.actor`` (an SB3 SAC actor) to ``actions`` on ``obs``; final epoch's MSE."""
+    import torch
+
+    actor = model.actor
+    optimizer = torch.optim.Adam(actor.parameters(), lr=lr)
+    gen = torch.Generator().manual_seed(seed)
+    x_all, y_all = torch.as_tensor(obs), torch.as_tensor(actions)
+    loss_sum = 0.0
+    for _ in range(epochs):
+        order = torch.randperm(len(x_all), generator=gen)
+        loss_sum = 0.0
+        for start in range(0, len(order), batch_size):
+            idx = order[start : start + batch_size]
+            pred = actor(x_all[idx].float(), deterministic=True)
+            loss = torch.mean((pred - y_all[idx]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            loss_sum += loss.item() * len(idx)
+    return loss_sum / len(x_all)
+
+
+def distill(model: Any, env: gym.Env, teacher: Any, rounds: int = 4, samples: int = 8000,
+            epochs: int = 5, lr: float = 1e-3, batch_size: int = 128, seed: int = 0
+            ) -> dict[str, Any]:
+    """DAgger (see the module docstring): ``rounds`` rounds of ``samples`` pairs each."""
+    if rounds < 1 or samples < 1 or epochs < 1:
+        raise ValueError(f"rounds, samples and epochs must be >= 1, got {rounds}, {samples}, "
+                         f"{epochs}")
+    t0 = time.perf_counter()
+    xs, ys, log = [], [], []
+    for r in range(rounds):
+        x, y, stats = collect(env, teacher, model if r else None, samples, seed + r * 10_000)
+        xs.append(x)
+        ys.append(y)
+        mse = fit_actor(model, np.concatenate(xs), np.concatenate(ys), epochs, lr, batch_size,
+                        seed + r)
+        log.append({"round": r, "driver": "student" if r else "teacher", **stats, "mse": mse})
+    return {"rounds": log, "samples": rounds * samples, "wall_clock_s": time.perf_counter() - t0}
