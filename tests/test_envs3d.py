@@ -199,14 +199,22 @@ def test_image_observation_is_this_steps_stack_and_the_scan_maps() -> None:
     for k in range(n):
         assert np.array_equal(obs[k], cv2.resize(m.stack[k], (s, s), interpolation=cv2.INTER_AREA))
     target = info["target"]
-    row, col = np.unravel_index(np.argmax(obs[n]), (s, s))
-    assert abs(col - ((target[0] + 0.5) * s / u.width_px - 0.5)) <= 0.5
-    assert abs(row - ((target[1] + 0.5) * s / u.height_px - 0.5)) <= 0.5
+
+    def peak(channel: np.ndarray) -> tuple[float, float]:  # (column, row) of the brightest px
+        row, col = np.unravel_index(np.argmax(channel), channel.shape)
+        return float(col), float(row)
+
     half_m = u.config.task.volume_half_um * 1e-6
-    row, col = np.unravel_index(np.argmax(obs[n + 1]), (s, s))
-    assert abs(row - ((target[2] + half_m) * s / (2 * half_m) - 0.5)) <= 0.5
-    x0, y0, _, _ = m.roi  # the scanned window's outline is drawn where the stack was taken
-    assert obs[n][int(y0 * s / u.height_px), int(x0 * s / u.width_px)] >= 96
+    x, y = (target[0] + 0.5) * s / u.width_px - 0.5, (target[1] + 0.5) * s / u.height_px - 0.5
+    z = (target[2] + half_m) / (2 * half_m) * s - 0.5
+    assert np.allclose(peak(obs[n + 1]), (x, y), atol=0.5)  # plane map: the target (x, y)
+    assert np.allclose(peak(obs[n + 2]), (x, z), atol=0.5)  # en-face map: the target (x, z)
+    x0, y0, x1, y1 = m.roi  # the window's centre, half as bright, where the stack was taken
+    cx, cy = 0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1)
+    col, row = round((cx + 0.5) * s / u.width_px - 0.5), round((cy + 0.5) * s / u.height_px - 0.5)
+    assert obs[n + 1][row, col] >= 100
+    inside = x0 <= target[0] < x1 and y0 <= target[1] < y1
+    assert (obs[n].max() >= 200) == inside  # the target in the slices' frame when in it
 
 
 def test_image_id_trains_with_an_sb3_cnn_policy() -> None:

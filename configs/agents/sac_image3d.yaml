@@ -22,7 +22,7 @@ CTROCT3D-Image-v0:
     normalize_images: true
 ctr_oct:
   seed: 0
-  distill: {teacher: sac3d, rounds: 4, samples: 8000, epochs: 5, lr: 0.001, batch_size: 128}
+  distill: {teacher: sac3d, rounds: 5, samples: 6000, epochs: 10, lr: 0.001, batch_size: 128}
   eval_freq: 10000
   eval_episodes: 30
   checkpoint_freq: 10000

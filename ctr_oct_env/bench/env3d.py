@@ -80,9 +80,9 @@ def publish(fig: dict[str, float]) -> dict[str, str]:
             "async row: its workers' total).\n\n"
             + markdown_table(("env", "steps/s"), _rows(fig)))
     if "profile_total_ms" in fig:
-        text += (f"\n\nWhere a step of the native vector env goes at N = {PROFILE_N}, ms per "
-                 "env-step:\n\n" + markdown_table(
-                     ("stage", "ms"), [[k.replace("_", " "), f"{fig[f'profile_{k}_ms']:.3f}"]
-                                       for k in (*PROFILE_STAGES, "total")]))
+        rows = [[k.replace("_", " "), f"{fig[f'profile_{k}_ms']:.3f}"]
+                for k in (*PROFILE_STAGES, "total")]
+        text = (text.rstrip("\n") + f"\n\nWhere a step of the native vector env goes at N = "
+                f"{PROFILE_N}, ms per env-step:\n\n" + markdown_table(("stage", "ms"), rows))
     return {"bench_env3d": text}
 

@@ -11,47 +11,59 @@ from ctr_oct_env.envs.image import TARGET_MARK_SIGMA_PX
 from ctr_oct_env.simulator3d import Measurement3D
 from ctr_oct_env.tasks3d import Errors3D
 
-SCAN_OUTLINE = 96  # grey level of the scanned region's outline in the maps
+SCAN_MARK = 128  # peak grey level of the scan's centre mark in the maps (the target's: 255)
 
 
-def _mark(u: float, v: float, s: int) -> np.ndarray:
-    """A Gaussian mark (σ = TARGET_MARK_SIGMA_PX) peaking at 255 at map pixel (u, v)."""
+def _mark(u: float, v: float, s: int, peak: float = 255.0) -> np.ndarray:
+    """A Gaussian mark (σ = TARGET_MARK_SIGMA_PX) at map pixel (u, v), sub-pixel placed."""
     yy, xx = np.mgrid[0:s, 0:s]
     g = np.exp(-((xx - u) ** 2 + (yy - v) ** 2) / (2 * TARGET_MARK_SIGMA_PX**2))
-    return np.round(255 * g).astype(np.uint8)
+    return np.round(peak * g).astype(np.uint8)
 
 
-def scan_maps(roi: tuple[int, int, int, int], offsets_m: np.ndarray, target: np.ndarray,
-              shape: tuple[int, int], half_depth_m: float, s: int) -> np.ndarray:
-    """The two map channels (2, s, s) uint8 of one acquisition.
+def _cell(value: float, lo: float, hi: float, s: int) -> float:
+    """Where ``value`` of the extent [lo, hi) falls on s cells (cell k centred at k)."""
+    return (value - lo) / (hi - lo) * s - 0.5
 
-    Plane map: the B-scan field (x across, depth down, ``shape`` = (height, width) px) with the
-    scanned window's outline and the target (x, y). En-face map: x across, out-of-plane z down
-    over ± ``half_depth_m``, with the slab the slices cover over the window's columns and the
-    target (x, z). ``target`` is [x_px, y_px, z_m].
+
+def scan_views(roi: tuple[int, int, int, int], offsets_m: np.ndarray, target: np.ndarray,
+               shape: tuple[int, int], half_depth_m: float, s: int) -> np.ndarray:
+    """The three geometry channels (3, s, s) uint8 of one acquisition (``target`` is
+    [x_px, y_px, z_m], ``shape`` the B-scan's (height, width) px).
+
+    0: the target in the scanned window's frame (the slices' frame), zero when outside it;
+    1: plane map, the whole B-scan field (x across, depth down) with the target and the
+    window's centre; 2: en-face map, x across and the out-of-plane offset down over
+    ± ``half_depth_m``, with the target and the centre of the slab the slices span.
     """
     height, width = shape
-    fx, fy, fz = s / width, s / height, s / (2.0 * half_depth_m)
     x0, y0, x1, y1 = roi
-    z0, z1 = float(offsets_m[0]), float(offsets_m[-1])
-    plane, face = np.zeros((s, s), np.uint8), np.zeros((s, s), np.uint8)
-    cv2.rectangle(plane, (int(x0 * fx), int(y0 * fy)), (int((x1 - 1) * fx), int((y1 - 1) * fy)),
-                  SCAN_OUTLINE, 1)
-    zr = [int(np.clip((z + half_depth_m) * fz, 0, s - 1)) for z in (z0, z1)]
-    cv2.rectangle(face, (int(x0 * fx), zr[0]), (int((x1 - 1) * fx), zr[1]), SCAN_OUTLINE, 1)
-    u = (target[0] + 0.5) * fx - 0.5
-    plane = np.maximum(plane, _mark(u, (target[1] + 0.5) * fy - 0.5, s))
-    face = np.maximum(face, _mark(u, (target[2] + half_depth_m) * fz - 0.5, s))
-    return np.stack([plane, face])
+    tx, ty, tz = (float(v) for v in target)
+    cx, cy = 0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1)
+    cz = 0.5 * (float(offsets_m[0]) + float(offsets_m[-1]))
+
+    def x_map(x: float) -> float:
+        return _cell(x, -0.5, width - 0.5, s)
+
+    def y_map(y: float) -> float:
+        return _cell(y, -0.5, height - 0.5, s)
+
+    def z_map(z: float) -> float:
+        return _cell(z, -half_depth_m, half_depth_m, s)
+
+    window = _mark(_cell(tx, x0 - 0.5, x1 - 0.5, s), _cell(ty, y0 - 0.5, y1 - 0.5, s), s)
+    plane = np.maximum(_mark(x_map(tx), y_map(ty), s), _mark(x_map(cx), y_map(cy), s, SCAN_MARK))
+    face = np.maximum(_mark(x_map(tx), z_map(tz), s), _mark(x_map(cx), z_map(cz), s, SCAN_MARK))
+    return np.stack([window, plane, face])
 
 
 def image3d_observation(m: Measurement3D, target: np.ndarray, shape: tuple[int, int],
                         half_depth_m: float, s: int) -> np.ndarray:
-    """The ``CTROCT3D-Image-v0`` observation (n_slices + 2, s, s) uint8 of one iteration."""
+    """The ``CTROCT3D-Image-v0`` observation (n_slices + 3, s, s) uint8 of one iteration."""
     slices = [cv2.resize(np.ascontiguousarray(k), (s, s), interpolation=cv2.INTER_AREA)
               for k in m.stack]
-    return np.concatenate([np.stack(slices), scan_maps(m.roi, m.offsets_m, target, shape,
-                                                       half_depth_m, s)])
+    return np.concatenate([np.stack(slices), scan_views(m.roi, m.offsets_m, target, shape,
+                                                        half_depth_m, s)])
 
 
 class Image3DEnv(CTROCT3DEnv):
@@ -64,18 +76,19 @@ class Image3DEnv(CTROCT3DEnv):
     stack the step acquired, and ``bench_s`` is the Coords id's.
 
     ## Observation Space
-    ``Box(0, 255, (n_slices + 2, S, S), uint8)``, channel-first (SB3's ``CnnPolicy`` works as
+    ``Box(0, 255, (n_slices + 3, S, S), uint8)``, channel-first (SB3's ``CnnPolicy`` works as
     is), S = ``image_size_px`` (64), n_slices = 3 by default:
 
     - channels 0 … n_slices − 1: the slices of this step's C-scan (the tracker's search window,
       113 × 65 px by default, clipped at the image edge), area-resampled to S × S; the fiber
       is sharpest in the slice nearest its axis;
-    - channel n_slices: the plane map, the whole B-scan field at S × S with the scanned
-      window's outline (grey 96) and the target (x, y) as a Gaussian mark (σ = 1.5 map
-      px, peak 255);
-    - channel n_slices + 1: the en-face map, x across the field and the out-of-plane offset
-      down over ± ``volume_half_um``, with the slab the slices span over the window's columns
-      (outline, grey 96) and the target (x, z) marked the same way.
+    - channel n_slices: the target in the window's frame (the slices' frame), a Gaussian mark
+      (σ = 1.5 px of S, peak 255, sub-pixel placed), blank when the target is outside it;
+    - channel n_slices + 1: the plane map, the whole B-scan field at S × S with the target
+      (x, y) marked the same way and the scanned window's centre (peak 128);
+    - channel n_slices + 2: the en-face map, x across the field and the out-of-plane offset
+      down over ± ``volume_half_um``, with the target (x, z) and the centre of the slab the
+      slices span (peak 128).
 
     The maps show where the instrument scanned, which follows the tracker: they carry its
     estimate as geometry, not as numbers.
@@ -83,7 +96,7 @@ class Image3DEnv(CTROCT3DEnv):
 
     def _make_observation_space(self) -> gym.spaces.Box:
         n, s = self.sim.config.volume.n_slices, self.config.image_size_px
-        return gym.spaces.Box(0, 255, shape=(n + 2, s, s), dtype=np.uint8)
+        return gym.spaces.Box(0, 255, shape=(n + 3, s, s), dtype=np.uint8)
 
     def _observe(self, m: Measurement3D, errors: Errors3D) -> np.ndarray:
         return image3d_observation(m, self.target, (self.height_px, self.width_px),
