@@ -264,8 +264,8 @@ def train(
             )
             if cfg.pretrain:
                 pretrain_log = _pretrain(model, venv, cfg)
-            if cfg.distill:
-                distill_log = _distill(model, cfg)
+        if cfg.distill:  # a resumed model is distilled further (new rounds, new data)
+            distill_log = _distill(model, cfg)
         remaining = max(cfg.n_timesteps - model.num_timesteps, 0)
         t0 = time.perf_counter()
         model.learn(

@@ -184,17 +184,17 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
 
 
 def _evaluate3d(args: argparse.Namespace) -> int:
-    """``ctr-oct evaluate --env CTROCT3D-Coords-v0``: the 3-D protocol (agents/evaluate3d.py)."""
-    from ctr_oct_env.agents.evaluate3d import ENV_ID, HEADER, evaluate3d, table
+    """``ctr-oct evaluate --env CTROCT3D-...``: the 3-D protocol (agents/evaluate3d.py); each
+    policy runs on the 3-D id it observes."""
+    from ctr_oct_env.agents.evaluate3d import HEADER, evaluate3d, table
     from ctr_oct_env.evaluation import markdown_table
 
     unset = {"seeds": None, "task": None, "config": None, "tolerance_um": None, "publish": None,
              "nominal_only": False, "per_sample": False}  # fmt: skip
     given = [f"--{k.replace('_', '-')}" for k, v in unset.items() if getattr(args, k) != v]
-    if args.env != ENV_ID or given:
-        raise ValueError(f"the 3-D evaluation runs {ENV_ID} with --policies and --episodes only "
-                         f"(got --env {args.env} {' '.join(given)}); publish with "
-                         "`ctr-oct bench eval3d --publish`")  # fmt: skip
+    if given:
+        raise ValueError(f"the 3-D evaluation takes --policies and --episodes only (got "
+                         f"{' '.join(given)}); publish with `ctr-oct bench eval3d --publish`")
     if args.episodes < 1:
         raise ValueError("--episodes must be at least 1")
     result = evaluate3d(args.policies, args.episodes)
