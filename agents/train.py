@@ -105,7 +105,7 @@ def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, 
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-    from ctr_oct_env.agents.wrappers import WRAPPERS, vec_true_success_bonus, wrapper_class
+    from ctr_oct_env.agents.wrappers import VECTOR_FORMS, wrapper_class, wrapper_path
 
     if kind == "native":
         import gymnasium as gym
@@ -124,12 +124,13 @@ def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, 
         venv = VecMonitor(venv, filename, info_keywords=("is_success",))
         if cfg.wrapper is None:
             return venv
-        if cfg.wrapper != WRAPPERS["true_success"]:
+        vector_form = VECTOR_FORMS.get(wrapper_path(cfg.wrapper))
+        if vector_form is None:
             raise ValueError(
                 f"env_wrapper {cfg.wrapper!r} has no vector form for the native vector env; "
                 "use --vec-env dummy or subproc"
             )
-        return vec_true_success_bonus(venv)
+        return vector_form(venv)
     vec_cls = SubprocVecEnv if kind == "subproc" and n_envs > 1 else DummyVecEnv
     return make_vec_env(
         f"ctr_oct_env:{cfg.env_id}",

@@ -54,23 +54,38 @@ class BenchTimeCost(gym.Wrapper):
 
 def vec_true_success_bonus(venv: Any) -> Any:
     """:class:`TrueSuccessBonus` on an SB3 ``VecEnv`` (the native vector env's adapter)."""
+    bonus = venv.get_attr("config")[0].task.success_bonus
+    return _vec_reward_wrapper(venv, lambda info: -withheld_bonus(info, bonus))
+
+
+def vec_bench_time_cost(venv: Any) -> Any:
+    """:class:`BenchTimeCost` on an SB3 ``VecEnv`` (the native vector env's adapter)."""
+    cost = BenchTimeCost.cost_per_s
+    return _vec_reward_wrapper(venv, lambda info: -cost * float(info["bench_s"]))
+
+
+def _vec_reward_wrapper(venv: Any, change: Any) -> Any:
+    """``venv`` with ``change(info)`` added to each env's reward (the info of the step it ends)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    class VecTrueSuccessBonus(VecEnvWrapper):
+    class VecRewardChange(VecEnvWrapper):
         def reset(self) -> Any:
             return self.venv.reset()
 
         def step_wait(self) -> Any:
             obs, rewards, dones, infos = self.venv.step_wait()
-            bonus = self.venv.get_attr("config")[0].task.success_bonus
             for i, info in enumerate(infos):
-                rewards[i] -= withheld_bonus(info, bonus)
+                rewards[i] += change(info)
             return obs, rewards, dones, infos
 
-    return VecTrueSuccessBonus(venv)
+    return VecRewardChange(venv)
 
 
 WRAPPERS: dict[str, str] = {"true_success": f"{__name__}.TrueSuccessBonus"}
+VECTOR_FORMS: dict[str, Any] = {  # a wrapper's form for the native vector env's SB3 adapter
+    f"{__name__}.TrueSuccessBonus": vec_true_success_bonus,
+    f"{__name__}.BenchTimeCost": vec_bench_time_cost,
+}
 
 
 def wrapper_path(name: str | None) -> str | None:

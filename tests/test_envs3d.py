@@ -226,3 +226,24 @@ def test_image_id_trains_with_an_sb3_cnn_policy() -> None:
     obs, _ = env.reset(seed=0)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(action)
+
+
+def test_native_vector_env_with_the_bench_time_cost_gives_the_wrapped_single_envs_rewards() -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from ctr_oct_env.agents.vec_env import NativeVecEnv
+    from ctr_oct_env.agents.wrappers import BenchTimeCost, vec_bench_time_cost
+
+    native = vec_bench_time_cost(NativeVecEnv(gym.make_vec(
+        IDS[0], num_envs=2, vectorization_mode="vector_entry_point")))
+    dummy = DummyVecEnv([lambda: BenchTimeCost(gym.make(IDS[0])) for _ in range(2)])
+    native.seed(4)
+    dummy.seed(4)
+    assert np.array_equal(native.reset(), dummy.reset())
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        actions = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+        obs_n, r_n, done_n, _ = native.step(actions)
+        obs_d, r_d, done_d, _ = dummy.step(actions)
+        assert np.array_equal(obs_n, obs_d) and np.array_equal(done_n, done_d)
+        np.testing.assert_allclose(r_n, r_d, rtol=0, atol=1e-5)  # float32 rewards of the adapter
