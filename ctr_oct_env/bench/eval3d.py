@@ -20,8 +20,10 @@ def describe(fig: dict) -> str:
 def publish(fig: dict) -> dict[str, str]:
     from ctr_oct_env.evaluation import markdown_table
 
-    head = (f"{fig['episodes']} held-out episodes of `CTROCT3D-Coords-v0` per policy and "
-            "condition (seeds from 1000000, the same starts and targets for every policy), "
+    head = (f"{fig['episodes']} held-out episodes of the 3-D task per policy and condition, "
+            "each policy on the id it observes (`CTROCT3D-Coords-v0`, the pixel agent "
+            "`CTROCT3D-Image-v0`; seeds from 1000000, the same starts and targets for every "
+            "policy), "
             "ξ = the default tolerance. Success: reached on the tracked error and the true "
             "3-D error within ξ. Bench time: stage motion and C-scan acquisitions on the "
             "instrument. Brackets: 95 % bootstrap intervals.\n\n")
