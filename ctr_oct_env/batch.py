@@ -298,7 +298,7 @@ class BatchSimulator:
             nc[i], ns[i] = c, sn
         (h, w), px, (tw, th), (mx, my), _ = self._geometry
         images = _images if n >= PARALLEL_FROM else _images_serial
-        clock = self._tick("draws", clock)
+        clock = self.tick("draws", clock)
         images(ok, self._roi, self.full_frame, lists["track_state"], tw, th, mx, my, w, h,
                 px[0], px[1], lists["rot"], lists["origin"], self._tip, self._dir,
                 lists["node_pos"], lists["node_rad"], self._node_count, lists["static_fib"],
@@ -307,16 +307,16 @@ class BatchSimulator:
                 lists["field"], lists["bank"], oy, ox, nc, ns, lists["fpn"], lists["lut"],
                 s["lut_base"], s["lut_shift"], lists["window"], self._tip_px)  # fmt: skip
         good = np.flatnonzero(ok)
-        clock = self._tick("images", clock)
+        clock = self.tick("images", clock)
         tracks = self._track(good, self._py["window"])
-        clock = self._tick("tracking", clock)
+        clock = self.tick("tracking", clock)
         measurements: list[Measurement | None] = [None] * n
         for i, (image, track) in zip(good, tracks, strict=True):
             act = self.sims[i].actuators
             measurements[i] = Measurement(act.q_actual, act.q_commanded,
                                           bool(stages.limited[i].any()),
                                           self._tip_px[i].copy(), track, image)  # fmt: skip
-        self._tick("bookkeeping", clock)
+        self.tick("bookkeeping", clock)
         return BatchMeasurement(ok, stages.errors, measurements)
 
     def move_stages(self, q_targets: np.ndarray, active: np.ndarray) -> BatchStages:
@@ -357,7 +357,7 @@ class BatchSimulator:
             self.sims[i].state = SceneState.of_unit(
                 self._tip[i].copy(), self._dir[i].copy(), py["node_pos"][i][:count].copy(),
                 py["node_rad"][i][:count].copy())  # fmt: skip
-        self._tick("physics", clock)
+        self.tick("physics", clock)
         limited = np.array([py["limited"][i] for i in range(n)])
         return BatchStages(ok, errors, limited)
 
@@ -378,7 +378,7 @@ class BatchSimulator:
             nc[j], ns[j] = c, sn
         (h, w), px, *_ = self._geometry
         lists, s = self._lists, self._scalars
-        clock = self._tick("draws", clock)
+        clock = self.tick("draws", clock)
         shifted = _shifted if jobs >= PARALLEL_FROM else _shifted_serial
         shifted(np.ascontiguousarray(env, dtype=np.int64), shift_m, direction,
                  np.ascontiguousarray(roi, dtype=np.int64), w, h, px[0], px[1], lists["rot"],
@@ -388,9 +388,9 @@ class BatchSimulator:
                  s["tube_band"], lists["first_signal"], lists["field"], lists["bank"], oy, ox,
                  nc, ns, lists["fpn"], lists["lut"], s["lut_base"], s["lut_shift"],
                  out)  # fmt: skip
-        self._tick("images", clock)
+        self.tick("images", clock)
 
-    def _tick(self, stage: str, since: float) -> float:
+    def tick(self, stage: str, since: float) -> float:
         """Add the time since ``since`` to ``timings[stage]`` (s); returns now."""
         now = time.perf_counter()
         self.timings[stage] = self.timings.get(stage, 0.0) + now - since

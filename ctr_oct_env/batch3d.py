@@ -90,21 +90,14 @@ class BatchSimulator3D:
             roi[rows] = plan[0]
         self.batch.render_shifted(env, shift, direction, roi, rngs, self._out)
         clock = time.perf_counter()
-
-        def track(g: int) -> Measurement3D:
-            i = good[g]
+        measurements: list[Measurement3D | None] = [None] * self.num_envs
+        for g, i in enumerate(good):
             sim, (box, offsets) = self.sims[i], plans[g]
             x0, y0, x1, y1 = box
             stack = self._out[g * n : (g + 1) * n, : y1 - y0, : x1 - x0].copy()
             act = sim.sim.actuators
             q = act.q_actual
-            motion = sim.stage_motion_s(q)
-            return sim.measurement(q, act.q_commanded, bool(stages.limited[i].any()), motion,
-                                   stack, box, offsets)
-
-        measurements: list[Measurement3D | None] = [None] * self.num_envs
-        for i, m in zip(good, map(track, range(len(good))), strict=True):
-            measurements[i] = m
-        self.batch.timings["tracking"] = (self.batch.timings.get("tracking", 0.0)
-                                          + time.perf_counter() - clock)
+            measurements[i] = sim.measurement(q, act.q_commanded, bool(stages.limited[i].any()),
+                                              sim.stage_motion_s(q), stack, box, offsets)
+        self.batch.tick("tracking", clock)
         return BatchMeasurement(stages.ok, stages.errors, measurements)
