@@ -10,12 +10,11 @@ C-scan acquisitions on the instrument, s, from ``info["episode_bench_s"]``), fin
 failures; 95 % bootstrap intervals.
 
 Shipped 3-D models (:data:`SHIPPED_3D`) carry claims measured here (:func:`write_claims_3d`,
-``ctr-oct claim sac3d``); ``tests/test_evaluate3d.py`` replays their first episodes.
+``ctr-oct claim sac3d``); ``tests/test_claims.py`` replays their first episodes.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +23,9 @@ import numpy as np
 
 from ctr_oct_env import publish
 from ctr_oct_env.agents.config import HELD_OUT_SEED
+from ctr_oct_env.agents.export import write_meta
 from ctr_oct_env.agents.loading import MODELS_DIR, build_policy, resolve_policy
+from ctr_oct_env.agents.replay import model_env, record_check
 from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
 from ctr_oct_env.stats import estimate
 
@@ -115,18 +116,18 @@ def evaluate3d(policies: list[str] | None = None, episodes: int = 100) -> dict[s
 
 def write_claims_3d(model_dir: str | Path, episodes: int = 100) -> dict[str, Any]:
     """Measure a 3-D model's held-out figures and write them into its ``meta.json``."""
-    folder = Path(model_dir)
-    meta_file = folder / "meta.json"
-    if not meta_file.is_file():
-        raise FileNotFoundError(f"{folder} has no meta.json (export the run first)")
+    return write_meta(model_dir, "claimed", lambda folder: measure_claims_3d(folder, episodes))
+
+
+def measure_claims_3d(folder: Path, episodes: int) -> dict[str, Any]:
+    """The ``claimed`` block of a 3-D model folder: nominal and randomized."""
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
     out = {}
     for condition in CONDITIONS:
         env = gym.make(env_id_of(str(folder)), config=env_config(condition))
         out[condition] = run_policy(str(folder), env, seeds)
     nominal, randomized = summarize(out["nominal"]), summarize(out["randomized"])
-    check = out["nominal"][:CHECK_EPISODES]
-    claimed = {
+    return {
         "source": "ctr-oct claim (agents/evaluate3d.py, the held-out 3-D protocol)",
         "commit": publish.commit(), "episodes": episodes, "seeds": f"{seeds[0]}-{seeds[-1]}",
         "success_rate": nominal["success_pct"].value / 100.0,
@@ -134,14 +135,8 @@ def write_claims_3d(model_dir: str | Path, episodes: int = 100) -> dict[str, Any
         "final_error_median_um": nominal["final_error_um"].value,
         "iterations_to_success_median": nominal["iterations"].value,
         "bench_s_to_success_median": nominal["bench_s"].value,
-        "check": {k: [r[k2] for r in check] for k, k2 in (
-            ("seeds", "seed"), ("success", "success"), ("steps", "steps"),
-            ("final_error_um", "final_error_um"))},
+        "check": record_check(*model_env(folder), seeds[:CHECK_EPISODES]),
     }  # fmt: skip
-    meta = json.loads(meta_file.read_text())
-    meta["claimed"] = claimed
-    meta_file.write_text(json.dumps(meta, indent=2) + "\n")
-    return claimed
 
 
 HEADER = ("policy", "success %", "iterations to success (median)",

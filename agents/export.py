@@ -2,10 +2,10 @@
 
 ``meta.json`` of a shipped model carries a ``claimed`` block: the held-out evaluation of that
 model (the default protocol of ``ctr-oct evaluate``), measured by code at export (or again with
-``ctr-oct claim``) and never typed by hand. It also records the per-episode outcomes of the first
-:data:`CHECK_EPISODES` held-out seeds, which ``tests/test_evaluate.py`` replays: the simulator is
-deterministic, so any change of the model, the simulator or the harness that moves one of those
-episodes fails the test until the claim is measured again.
+``ctr-oct claim``) and never typed by hand. It also records the first :data:`CHECK_EPISODES`
+held-out episodes action by action (:mod:`ctr_oct_env.agents.replay`), which
+``tests/test_claims.py`` replays open loop: any change of the model, the simulator or the harness
+that moves one of those episodes fails the test until the claim is measured again.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ctr_oct_env import publish
+from ctr_oct_env.agents.replay import model_env, record_check
 
 CHECK_EPISODES = 20
 
@@ -53,7 +54,6 @@ def measure_claims(model: str | Path, episodes: int = 100) -> dict[str, Any]:
         )
     name = result["specs"][0].name
     nominal, randomized = (result["summary"][c][name] for c in ("nominal", "randomized"))
-    check = result["results"]["nominal"][name][:CHECK_EPISODES]
     seeds = result["meta"]["seeds"]
     return {
         "source": "ctr-oct claim (the held-out protocol of ctr-oct evaluate)",
@@ -64,23 +64,47 @@ def measure_claims(model: str | Path, episodes: int = 100) -> dict[str, Any]:
         "success_rate_randomized": randomized["success_rate"].value,
         "final_error_median_um": nominal["final_error_median_um"].value,
         "iterations_to_success_median": nominal["iterations_to_success_median"].value,
-        "check": {
-            "seeds": [o.seed for o in check],
-            "success": [bool(o.record and o.record.success) for o in check],
-            "steps": [o.record.steps if o.record else None for o in check],
-            "final_error_um": [o.record.final_error_um if o.record else None for o in check],
-        },
+        "check": record_check(*model_env(model), seeds[:CHECK_EPISODES]),
     }
 
 
 def write_claims(model_dir: str | Path, episodes: int = 100) -> dict[str, Any]:
     """Measure the claims of ``model_dir`` and write them into its ``meta.json``."""
+    return write_meta(model_dir, "claimed", lambda folder: measure_claims(folder, episodes))
+
+
+def write_meta(model_dir: str | Path, key: str, measure: Any) -> Any:
+    """``meta[key] = measure(folder)`` in the ``meta.json`` of the model folder ``model_dir``."""
     folder = Path(model_dir)
     meta_file = folder / "meta.json"
     if not meta_file.is_file():
         raise FileNotFoundError(f"{folder} has no meta.json (export the run first)")
-    claimed = measure_claims(folder, episodes)
+    value = measure(folder)
     meta = json.loads(meta_file.read_text())
-    meta["claimed"] = claimed
-    meta_file.write_text(json.dumps(meta, indent=2) + "\n")
-    return claimed
+    meta[key] = value
+    meta_file.write_text(dumps(meta) + "\n")
+    return value
+
+
+def dumps(value: Any, indent: str = "") -> str:
+    """JSON indented by two spaces, with each list of numbers (an action, a trace) on one line."""
+    inner = indent + "  "
+    if isinstance(value, dict) and value:
+        items = [f"{inner}{json.dumps(k)}: {dumps(v, inner)}" for k, v in value.items()]
+        return "{\n" + ",\n".join(items) + f"\n{indent}}}"
+    if isinstance(value, list) and value and any(isinstance(v, dict | list) for v in value):
+        return "[\n" + ",\n".join(inner + dumps(v, inner) for v in value) + f"\n{indent}]"
+    return json.dumps(value, separators=(", ", ": "))
+
+
+def rerecord_check(model_dir: str | Path) -> dict[str, Any]:
+    """Record the check episodes of ``model_dir`` again on this machine (its seeds), leaving the
+    claimed figures as they are; for a check recorded before the actions were, or elsewhere."""
+    folder = Path(model_dir)
+    meta = json.loads((folder / "meta.json").read_text())
+    seeds = meta["claimed"]["check"]["seeds"]
+
+    def measure(f: Path) -> dict[str, Any]:
+        return {**meta["claimed"], "check": record_check(*model_env(f), seeds)}
+
+    return write_meta(folder, "claimed", measure)["check"]

@@ -318,11 +318,20 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
 
 def _claim(args: argparse.Namespace) -> int:
     from ctr_oct_env.agents.evaluate3d import SHIPPED_3D, write_claims_3d
-    from ctr_oct_env.agents.export import export_model, write_claims
+    from ctr_oct_env.agents.export import export_model, rerecord_check, write_claims
     from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED
 
     shipped = {**SHIPPED, **SHIPPED_3D}
     folder = MODELS_DIR / shipped[args.model] if args.model in shipped else Path(args.model)
+    if args.check_only:
+        if args.run is not None:
+            print("ctr-oct claim: --check-only re-records a model's check; it takes no "
+                  "--from-run", file=sys.stderr)  # fmt: skip
+            return 2
+        check = rerecord_check(folder)
+        print(f"{folder}/meta.json check re-recorded on {check['recorded_on']['cpu']}: "
+              f"{sum(check['success'])}/{len(check['seeds'])} reached, steps {check['steps']}")
+        return 0
     if args.run is not None:
         folder = export_model(args.run, folder)
         print(f"exported {args.run} to {folder}/")
@@ -344,6 +353,12 @@ def _add_claim(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--from-run", dest="run", default=None, help="run folder of ctr-oct train")
     p.add_argument("--episodes", type=int, default=100, help="held-out episodes per condition")
+    p.add_argument(
+        "--check-only",
+        action="store_true",
+        help="record only the check episodes again (closed loop, every action, on this machine); "
+        "the claimed figures stay",
+    )
     p.set_defaults(handler=_claim)
 
 

@@ -13,28 +13,7 @@ import ctr_oct_env
 from ctr_oct_env import cli, evaluation, stats
 from ctr_oct_env.agents import evaluate as ev
 from ctr_oct_env.agents.config import HELD_OUT_SEED
-from ctr_oct_env.agents.export import CHECK_EPISODES
-from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED, build_policy, resolve_policy
-from ctr_oct_env.evaluation import run_episode
-
-
-@pytest.mark.parametrize("name", sorted(SHIPPED))
-def test_shipped_models_replay_their_claimed_episodes(name):
-    """The claim was measured by ``ctr-oct claim``; its first episodes replay exactly."""
-    meta = json.loads((MODELS_DIR / SHIPPED[name] / "meta.json").read_text())
-    for key in ("algo", "env_id", "seed", "timesteps", "wall_clock_s", "config", "claimed"):
-        assert key in meta, key
-    check = meta["claimed"]["check"]
-    assert check["seeds"] == list(range(HELD_OUT_SEED, HELD_OUT_SEED + CHECK_EPISODES))
-    spec = resolve_policy(name)
-    env = gym.make(spec.env_id)
-    policy = build_policy(spec, env)
-    got = [run_episode(env, policy, s) for s in check["seeds"]]
-    assert [r.success for r in got] == check["success"], "run `ctr-oct claim` if this is expected"
-    assert [r.steps for r in got] == check["steps"]
-    np.testing.assert_allclose([r.final_error_um for r in got], check["final_error_um"], atol=1e-6)
-    claimed_rate = meta["claimed"]["success_rate"]
-    assert 0.0 <= claimed_rate <= 1.0 and meta["claimed"]["episodes"] >= CHECK_EPISODES
+from ctr_oct_env.agents.loading import MODELS_DIR, build_policy, resolve_policy
 
 
 def test_shipped_models_are_small():

@@ -1,17 +1,12 @@
-"""The 3-D evaluation: same seeds same numbers, bench time reported, shipped claims replay."""
+"""The 3-D evaluation: same seeds same numbers, bench time reported, 2-D options refused."""
 
 from __future__ import annotations
 
-import json
-
-import gymnasium as gym
-import numpy as np
 import pytest
 
 import ctr_oct_env  # noqa: F401
 from ctr_oct_env.agents import evaluate3d as ev
 from ctr_oct_env.agents.config import HELD_OUT_SEED
-from ctr_oct_env.agents.loading import MODELS_DIR
 
 
 def test_same_seeds_same_numbers_and_bench_time_beside_iterations() -> None:
@@ -44,18 +39,3 @@ def test_ctr_oct_evaluate_runs_the_3d_protocol_and_refuses_2d_options(capsys) ->
     assert cli.main([*argv, "--publish"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--publish" in err[0] and "ctr-oct bench eval3d" in err[0]
-
-
-SHIPPED = [n for n, d in ev.SHIPPED_3D.items() if (MODELS_DIR / d / "meta.json").is_file()]
-
-
-@pytest.mark.parametrize("name", SHIPPED)
-def test_shipped_3d_models_replay_their_claimed_episodes(name: str) -> None:
-    folder = MODELS_DIR / ev.SHIPPED_3D[name]
-    check = json.loads((folder / "meta.json").read_text())["claimed"]["check"]
-    env = gym.make(ev.env_id_of(str(folder)))  # the pixel agent observes the Image id
-    got = ev.run_policy(str(folder), env, check["seeds"])
-    assert [r["success"] for r in got] == check["success"], "run `ctr-oct claim` if expected"
-    assert [r["steps"] for r in got] == check["steps"]
-    np.testing.assert_allclose([r["final_error_um"] for r in got], check["final_error_um"],
-                               atol=1e-6)
