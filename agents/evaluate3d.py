@@ -23,7 +23,7 @@ import numpy as np
 
 from ctr_oct_env import publish
 from ctr_oct_env.agents.config import HELD_OUT_SEED
-from ctr_oct_env.agents.export import write_meta
+from ctr_oct_env.agents.export import CLAIM_EPISODES, write_meta
 from ctr_oct_env.agents.loading import MODELS_DIR, build_policy, resolve_policy
 from ctr_oct_env.agents.replay import model_env, record_check
 from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
@@ -114,7 +114,7 @@ def evaluate3d(policies: list[str] | None = None, episodes: int = 100) -> dict[s
     return {"policies": names, "episodes": episodes, "results": results, "summary": summary}
 
 
-def write_claims_3d(model_dir: str | Path, episodes: int = 100) -> dict[str, Any]:
+def write_claims_3d(model_dir: str | Path, episodes: int = CLAIM_EPISODES) -> dict[str, Any]:
     """Measure a 3-D model's held-out figures and write them into its ``meta.json``."""
     return write_meta(model_dir, "claimed", lambda folder: measure_claims_3d(folder, episodes))
 

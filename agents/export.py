@@ -20,6 +20,7 @@ from ctr_oct_env import publish
 from ctr_oct_env.agents.replay import model_env, record_check
 
 CHECK_EPISODES = 20
+CLAIM_EPISODES = 100  # the held-out protocol's episodes per condition
 
 
 def export_model(run_dir: str | Path, dest: str | Path, best: bool = True) -> Path:
@@ -42,7 +43,7 @@ def export_model(run_dir: str | Path, dest: str | Path, best: bool = True) -> Pa
     return dest
 
 
-def measure_claims(model: str | Path, episodes: int = 100) -> dict[str, Any]:
+def measure_claims(model: str | Path, episodes: int = CLAIM_EPISODES) -> dict[str, Any]:
     """The ``claimed`` block of a model folder (or shipped name): nominal and randomized."""
     from ctr_oct_env.agents.evaluate import evaluate
 
@@ -68,7 +69,7 @@ def measure_claims(model: str | Path, episodes: int = 100) -> dict[str, Any]:
     }
 
 
-def write_claims(model_dir: str | Path, episodes: int = 100) -> dict[str, Any]:
+def write_claims(model_dir: str | Path, episodes: int = CLAIM_EPISODES) -> dict[str, Any]:
     """Measure the claims of ``model_dir`` and write them into its ``meta.json``."""
     return write_meta(model_dir, "claimed", lambda folder: measure_claims(folder, episodes))
 

@@ -318,11 +318,25 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
 
 def _claim(args: argparse.Namespace) -> int:
     from ctr_oct_env.agents.evaluate3d import SHIPPED_3D, write_claims_3d
-    from ctr_oct_env.agents.export import export_model, rerecord_check, write_claims
+    from ctr_oct_env.agents.export import (
+        CLAIM_EPISODES,
+        export_model,
+        rerecord_check,
+        write_claims,
+    )
     from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED
 
     shipped = {**SHIPPED, **SHIPPED_3D}
     folder = MODELS_DIR / shipped[args.model] if args.model in shipped else Path(args.model)
+    refusal = None
+    if args.model in shipped or folder.resolve().parent == MODELS_DIR.resolve():
+        refusal = f"{folder} is a shipped model: rewriting its meta.json needs --force"
+    elif args.episodes < CLAIM_EPISODES and not args.check_only:
+        refusal = (f"--episodes {args.episodes} is fewer than the protocol's {CLAIM_EPISODES}: "
+                   "a claim that short needs --force")  # fmt: skip
+    if refusal and not args.force:
+        print(f"ctr-oct claim: {refusal}", file=sys.stderr)
+        return 2
     if args.check_only:
         if args.run is not None:
             print("ctr-oct claim: --check-only re-records a model's check; it takes no "
@@ -349,10 +363,15 @@ def _add_claim(sub: argparse._SubParsersAction) -> None:
         "(with --from-run: export a training run into the model folder first)",
     )
     p.add_argument(
-        "model", help="shipped name (ppo, sac, pixel; 3-D: sac3d, ppo3d) or model folder"
+        "model", help="shipped name (ppo, sac, pixel; 3-D: sac3d, ppo3d, pixel3d) or model folder"
     )
     p.add_argument("--from-run", dest="run", default=None, help="run folder of ctr-oct train")
     p.add_argument("--episodes", type=int, default=100, help="held-out episodes per condition")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write over a shipped model's meta.json, or claim with fewer than 100 episodes",
+    )
     p.add_argument(
         "--check-only",
         action="store_true",

@@ -107,5 +107,7 @@ def test_claim_check_only_rerecords_the_check_and_keeps_the_figures(tmp_path, ca
     assert after["check"]["seeds"] == before["check"]["seeds"]
     assert after["check"]["recorded_on"] == machine()
     assert "check re-recorded on" in capsys.readouterr().out
+    assert cli.main(["claim", "sac", "--check-only"]) == 2  # a shipped one needs --force
+    assert "--force" in capsys.readouterr().err
     assert cli.main(["claim", str(folder), "--check-only", "--from-run", str(tmp_path)]) == 2
     assert "--check-only" in capsys.readouterr().err

@@ -222,5 +222,16 @@ def test_claim_from_a_run_exports_into_the_shipped_folder(name, folder, monkeypa
     fake = {"success_rate": 1.0, "success_rate_randomized": 1.0, "final_error_median_um": 1.0}
     monkeypatch.setattr(export, "write_claims", lambda f, episodes: fake)
     monkeypatch.setattr(evaluate3d, "write_claims_3d", lambda f, episodes: fake)
-    assert cli.main(["claim", name, "--from-run", str(tmp_path / "run")]) == 0
+    assert cli.main(["claim", name, "--from-run", str(tmp_path / "run")]) == 2
+    assert calls == []  # a shipped model is rewritten only with --force
+    assert cli.main(["claim", name, "--from-run", str(tmp_path / "run"), "--force"]) == 0
     assert calls == [tmp_path / folder]
+
+
+def test_a_short_claim_or_one_over_a_shipped_model_needs_force(capsys, tmp_path):
+    assert cli.main(["claim", "pixel3d", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "shipped model" in err[0] and "--force" in err[0]
+    assert cli.main(["claim", str(tmp_path / "mine"), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "--episodes 1 is fewer than the protocol's 100" in err and "--force" in err
