@@ -9,7 +9,8 @@ A run writes one folder (``--out``)::
     evaluations.npz      EvalCallback log       eval_log.csv           the same as CSV
     learning_curve.png   eval return and success rate vs timesteps, training returns
     checkpoints/         CheckpointCallback zips (+ statistics, + replay buffer off-policy)
-    monitor/             training episode logs  tb/ TensorBoard logs if tensorboard is installed
+    monitor/             training episode logs  tb/ TensorBoard logs if tensorboard is installed,
+                                                else sb3_log/progress.csv (SB3's own logger)
 
 Workers are spawned with SubprocVecEnv from the id ``"ctr_oct_env:<id>"``, so each one imports
 and registers the envs itself.
@@ -265,6 +266,10 @@ def train(
             )
             if cfg.pretrain:
                 pretrain_log = _pretrain(model, venv, cfg)
+        if tb is None:  # SB3 would log to a new SB3-<date> folder in the system's temp dir
+            from stable_baselines3.common.logger import configure
+
+            model.set_logger(configure(str(out / "sb3_log"), ["csv"]))
         if cfg.distill:  # a resumed model is distilled further (new rounds, new data)
             distill_log = _distill(model, cfg)
         remaining = max(cfg.n_timesteps - model.num_timesteps, 0)

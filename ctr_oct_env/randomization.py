@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from ctr_oct_env.config import StrictModel
 
@@ -61,6 +61,17 @@ class RandomizationConfig(StrictModel):
                                        description="± relative wall brightness/thickness spread")
     cell_bead_depth: float = Field(0.3, ge=0, le=1, description="± bead depth (clipped to 0-1)")
     only: tuple[str, ...] = Field(RANDOMIZED, description="which parameters are drawn")
+
+    @field_validator("samples")
+    @classmethod
+    def _known_samples(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        from ctr_oct_env.oct.sample import preset_sample
+
+        if not v:
+            raise ValueError("samples: at least one sample preset to draw from")
+        for name in v:
+            preset_sample(name)
+        return v
 
 
 def _rot(rv: np.ndarray) -> np.ndarray:

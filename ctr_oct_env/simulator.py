@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from ctr_oct_env.actuators import ActuatorConfig, ActuatorResult, Actuators
 from ctr_oct_env.config import StrictModel
@@ -32,6 +32,7 @@ from ctr_oct_env.oct import (
     ProbePose,
     SampleConfig,
     SceneState,
+    preset_sample,
     scene_from_backbone,
     scene_from_nodes,
 )
@@ -61,6 +62,13 @@ class SimConfig(StrictModel):
     tip_depth_fraction: float = Field(
         0.35, gt=0, lt=1, description="default probe: home tip at this fraction of the depth"
     )
+
+    @field_validator("sample")
+    @classmethod
+    def _known_sample(cls, v: str | SampleConfig) -> str | SampleConfig:
+        if isinstance(v, str):
+            preset_sample(v)  # a name is checked here, not at the first reset
+        return v
 
 
 @dataclass(frozen=True)

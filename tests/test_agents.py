@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -48,12 +49,17 @@ def _params(folder: Path, algo: str) -> list[np.ndarray]:
 
 @pytest.mark.parametrize("algo", [pytest.param(a, marks=pytest.mark.slow) if a == "ppo" else a
                                   for a in ALGOS])  # fmt: skip
-def test_training_runs_end_to_end_and_writes_a_loadable_model(algo, tmp_path):
+def test_training_runs_end_to_end_and_writes_a_loadable_model(algo, tmp_path, monkeypatch):
     from ctr_oct_env.agents.loading import build_policy, resolve_policy
     from ctr_oct_env.agents.train import train
     from ctr_oct_env.evaluation import run_episode
 
+    monkeypatch.delenv("SB3_LOGDIR")  # SB3's default: a new folder in the system's temp dir,
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "system_tmp"))  # here this one
+    (tmp_path / "system_tmp").mkdir()
     out = train(tiny(algo), tmp_path / algo, progress_bar=False)
+    assert not list((tmp_path / "system_tmp").glob("SB3-*"))  # its logs stay in the run folder
+    assert (out / "sb3_log" / "progress.csv").is_file() or (out / "tb").is_dir()
     for name in ("model.zip", "config.yaml", "meta.json", "evaluations.npz", "learning_curve.png"):
         assert (out / name).is_file(), name
     assert any((out / "checkpoints").glob("*_steps.zip"))
@@ -100,10 +106,18 @@ def test_same_seed_and_config_give_the_same_model(algo, tmp_path):
 
 
 def test_the_pixel_config_builds_a_small_cnn(tmp_path):
+    from ctr_oct_env.agents.loading import build_policy, resolve_policy
+    from ctr_oct_env.agents.policies import SmallCNN
     from ctr_oct_env.agents.train import train
 
-    out = train(tiny("ppo", "CTROCT-Image-v0", steps=64), tmp_path / "pix", progress_bar=False)
-    assert (out / "model.zip").stat().st_size < 1_000_000
+    cfg = tiny("ppo", "CTROCT-Image-v0", steps=64)
+    out = train(cfg, tmp_path / "pix", progress_bar=False)
+    spec = resolve_policy(str(out))
+    policy = build_policy(spec, gym.make(spec.env_id)).model.policy
+    wanted = cfg.hyperparameters["policy_kwargs"]["features_extractor_kwargs"]
+    assert isinstance(policy.features_extractor, SmallCNN)  # the config's CNN, not NatureCNN
+    assert policy.features_extractor.features_dim == wanted["features_dim"]
+    assert (out / "model.zip").stat().st_size < 1_000_000  # the config's promise: under 1 MB
 
 
 @pytest.mark.parametrize(

@@ -140,8 +140,19 @@ def test_under_seeded_faults_the_rules_hold_and_every_episode_ends_with_a_reason
         assert all(r.t_frame_us >= r.t_settled_us for r in ep.records)  # after the move
     assert sum(ep.reason == "reached" for ep in episodes) >= 1
     assert stats["robot"]["outside_limits"] == 0
-    assert sum(s["fault_dropped"] for s in stats.values()) > 0
-    assert sum(s["malformed"] for s in stats.values()) > 0  # corrupted ones, counted
+    total = {k: sum(s[k] for s in stats.values()) for k in (
+        "sent", "malformed", "fault_dropped", "fault_duplicated", "fault_reordered",
+        "fault_corrupted")}  # fmt: skip
+    passed = total["sent"] - total["fault_dropped"]
+    copies = passed + total["fault_duplicated"]
+    for count, n, rate in ((total["fault_dropped"], total["sent"], FAULTS.loss),
+                           (total["fault_duplicated"], passed, FAULTS.duplicate),
+                           (total["fault_reordered"], copies, FAULTS.reorder),
+                           (total["fault_corrupted"], copies, FAULTS.corrupt)):  # fmt: skip
+        assert abs(count - rate * n) <= 4 * np.sqrt(n * rate * (1 - rate)) + 1, (count, n, rate)
+    # CRC-32 catches every flipped byte: each corrupted datagram that arrived is counted
+    # malformed, and nothing else is (the last ones may still be in flight when counted)
+    assert 0 <= total["fault_corrupted"] - total["malformed"] <= 2, total
     kinds = ("tips_duplicate", "tips_reordered")
     assert sum(ep.counts.get(k, 0) for ep in episodes for k in kinds) > 0
 

@@ -46,3 +46,21 @@ def test_a_bad_config_reference_names_what_is_allowed(value, message) -> None:
     with pytest.raises(ConfigError) as info:
         EnvConfig.from_any(value)
     assert message in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("env_id", "config", "field"),
+    [
+        ("CTROCT-Coords-v0", {"sim": {"sample": "banana"}}, "sim.sample"),
+        ("CTROCT-Image-v0", {"randomization": {"samples": ["kiwi", "banana"]}},
+         "randomization.samples"),
+        ("CTROCT3D-Coords-v0", {"sim": {"sim": {"sample": "banana"}}}, "sim.sim.sample"),
+    ],
+)  # fmt: skip
+def test_a_bad_sample_name_fails_at_construction(env_id, config, field) -> None:
+    """Not at the first reset: gym.make names the field, the value and the presets."""
+    with pytest.raises(ConfigError) as info:
+        gym.make(env_id, config=config)
+    assert f"{field}: unknown sample preset 'banana'; choose one of cucumber, kiwi, grape" in str(
+        info.value
+    )

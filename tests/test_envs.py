@@ -261,7 +261,9 @@ def test_success_ends_episode_with_bonus() -> None:
     env.reset(seed=0)
     *_, reward, terminated, _, info = env.step(np.zeros(2, dtype=np.float32))
     assert terminated and info["is_success"] and info["reason"] == "reached"
-    assert reward > 0
+    task = env.unwrapped.config.task  # the bonus, less the dense term on the tracked error
+    expected = task.success_bonus - task.error_weight_per_um * info["tracked_error_um"]
+    assert reward == pytest.approx(expected, rel=1e-12)
 
 
 @pytest.mark.parametrize("task", TASKS)

@@ -170,6 +170,31 @@ def test_presets_equal_the_defaults_and_randomize_like_the_2d_preset() -> None:
         "randomized").randomization
 
 
+def test_bench_time_is_the_stage_move_then_the_c_scan() -> None:
+    """Each step's bench time: the slowest joint's move at its stage speed (stages move
+    together) plus settling, then n_slices × window columns A-scans at the A-scan rate plus a
+    per-slice overhead; the episode's bench time is their sum."""
+    env = gym.make(IDS[0])
+    u = env.unwrapped
+    speeds, volume = u.sim.config.speeds, u.sim.config.volume
+    per_joint = np.tile([speeds.rotary_rad_per_s, speeds.linear_m_per_s], 3)  # rad/s, m/s
+    _, info = env.reset(seed=5)
+    assert info["episode_bench_s"] == 0.0
+    q, total = info["q"], 0.0
+    for a in ([0.5, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, 0.0]):
+        *_, info = env.step(np.array(a, dtype=np.float32))
+        motion = np.max(np.abs(info["q"] - q) / per_joint) + speeds.settle_s
+        x0, _, x1, _ = u._last.measurement.roi
+        scan = volume.n_slices * ((x1 - x0) / volume.a_scan_rate_hz + volume.slice_overhead_s)
+        assert info["motion_s"] == pytest.approx(motion, rel=1e-12)
+        assert info["imaging_s"] == pytest.approx(scan, rel=1e-12)
+        assert info["bench_s"] == pytest.approx(motion + scan, rel=1e-12)
+        total += info["bench_s"]
+        assert info["episode_bench_s"] == pytest.approx(total, rel=1e-12)
+        q = info["q"]
+    assert info["motion_s"] == speeds.settle_s  # no action, no move
+
+
 def test_bench_time_cost_charges_each_step_its_bench_time() -> None:
     from ctr_oct_env.agents.wrappers import BenchTimeCost
 
@@ -222,10 +247,14 @@ def test_image_id_trains_with_an_sb3_cnn_policy() -> None:
 
     env = gym.make("CTROCT3D-Image-v0")
     model = SAC("CnnPolicy", env, buffer_size=64, learning_starts=8, batch_size=8, seed=0)
+    before = [p.detach().clone() for p in model.actor.parameters()]
     model.learn(16)
-    obs, _ = env.reset(seed=0)
-    action, _ = model.predict(obs, deterministic=True)
-    assert env.action_space.contains(action)
+    after = [p.detach() for p in model.actor.parameters()]
+    moved = [not np.array_equal(b.numpy(), a.numpy()) for b, a in zip(before, after, strict=True)]
+    assert any(moved)  # gradient steps on the pixel observations
+    stored = model.replay_buffer.observations[: model.replay_buffer.pos]
+    assert stored.dtype == np.uint8 and stored.shape[1:] == (1, *env.observation_space.shape)
+    assert stored.any()  # the C-scan slices and maps, not blank frames
 
 
 def test_native_vector_env_with_the_bench_time_cost_gives_the_wrapped_single_envs_rewards() -> None:

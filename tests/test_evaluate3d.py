@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
 import ctr_oct_env  # noqa: F401
 from ctr_oct_env.agents import evaluate3d as ev
 from ctr_oct_env.agents.config import HELD_OUT_SEED
+from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
 
 
 def test_same_seeds_same_numbers_and_bench_time_beside_iterations() -> None:
@@ -16,8 +19,18 @@ def test_same_seeds_same_numbers_and_bench_time_beside_iterations() -> None:
     for condition in ev.CONDITIONS:
         records = a["results"][condition]["servo3d"]
         assert [r["seed"] for r in records] == [HELD_OUT_SEED, HELD_OUT_SEED + 1]
-        for r in records:
-            assert r["bench_s"] > 0.0 and r["steps"] >= 1
+    # each record carries the env's own episode: its steps and its summed bench time
+    env = gym.make(ev.ENV_ID)
+    servo = VisualServo3DPolicy.from_env(env, gain=ev.SERVO_3D_GAINS["servo3d"])
+    obs, info = env.reset(seed=HELD_OUT_SEED)
+    steps, done, bench_s = 0, False, 0.0
+    while not done:
+        action, _ = servo.predict(obs, episode_start=np.array([steps == 0]))
+        obs, _, terminated, truncated, info = env.step(action)
+        steps, done, bench_s = steps + 1, terminated or truncated, bench_s + info["bench_s"]
+    first = a["results"]["nominal"]["servo3d"][0]
+    assert (first["steps"], first["success"]) == (steps, info["is_success"])
+    assert first["bench_s"] == info["episode_bench_s"] == pytest.approx(bench_s, rel=1e-12)
     # the randomized condition draws other robots and samples from the same seeds
     assert a["results"]["nominal"] != a["results"]["randomized"]
     rows = ev.table(a["summary"]["nominal"])

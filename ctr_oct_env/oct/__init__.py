@@ -7,7 +7,7 @@ docs/imaging.md for the physics, the frames and the speed figures.
 
 from ctr_oct_env.oct.config import FiberConfig, ImagingConfig, ProbePose
 from ctr_oct_env.oct.imager import SPECKLE_DB_STD, Episode, OCTImager
-from ctr_oct_env.oct.sample import SAMPLE_PRESETS, LayerConfig, SampleConfig
+from ctr_oct_env.oct.sample import SAMPLE_PRESETS, LayerConfig, SampleConfig, preset_sample
 from ctr_oct_env.oct.scene import SceneState, scene_from_backbone, scene_from_nodes
 
 __all__ = [
@@ -21,6 +21,7 @@ __all__ = [
     "ProbePose",
     "SampleConfig",
     "SceneState",
+    "preset_sample",
     "scene_from_backbone",
     "scene_from_nodes",
 ]

@@ -18,7 +18,12 @@ import numpy as np
 
 from ctr_oct_env.oct import kernels as K
 from ctr_oct_env.oct.config import FiberConfig, ImagingConfig, ProbePose
-from ctr_oct_env.oct.sample import SAMPLE_PRESETS, SampleConfig, StaticSample, build_sample_field
+from ctr_oct_env.oct.sample import (
+    SampleConfig,
+    StaticSample,
+    build_sample_field,
+    preset_sample,
+)
 from ctr_oct_env.oct.scene import SceneState
 
 __all__ = ["SPECKLE_DB_STD", "Episode", "OCTImager", "fixed_pattern"]
@@ -179,10 +184,7 @@ class OCTImager:
         if sample is None:
             sample = "cucumber"
         if isinstance(sample, str):
-            if sample not in SAMPLE_PRESETS:
-                raise ValueError(f"unknown sample preset {sample!r}; choose one of "
-                                 f"{', '.join(SAMPLE_PRESETS)}")
-            sample = SAMPLE_PRESETS[sample]
+            sample = preset_sample(sample)
         c = self.config
         if pool_size > 0:
             static = _pooled_sample(c, sample, int(rng.integers(pool_size)))

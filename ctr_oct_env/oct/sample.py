@@ -26,7 +26,14 @@ from scipy.signal import lfilter
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.oct.config import ImagingConfig
 
-__all__ = ["SAMPLE_PRESETS", "LayerConfig", "SampleConfig", "StaticSample", "build_sample_field"]
+__all__ = [
+    "SAMPLE_PRESETS",
+    "LayerConfig",
+    "SampleConfig",
+    "StaticSample",
+    "build_sample_field",
+    "preset_sample",
+]
 
 
 class LayerConfig(StrictModel):
@@ -124,6 +131,14 @@ SAMPLE_PRESETS: dict[str, SampleConfig] = {
         ),
     ),
 }
+
+
+def preset_sample(name: str) -> SampleConfig:
+    """The sample preset ``name``; a ValueError naming it and the presets if there is none."""
+    if name not in SAMPLE_PRESETS:
+        raise ValueError(f"unknown sample preset {name!r}; choose one of "
+                         f"{', '.join(SAMPLE_PRESETS)}")  # fmt: skip
+    return SAMPLE_PRESETS[name]
 
 
 _FWHM_TO_SIGMA_I = 1.0 / (2.0 * math.sqrt(2.0 * math.log(2.0)))  # intensity FWHM → std
