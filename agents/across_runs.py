@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from ctr_oct_env.evaluation import markdown_table
+from ctr_oct_env.seeds import HELD_OUT_SEED
 
 REPS = 2000
 SEED = 0
@@ -45,7 +46,9 @@ def _rliable() -> tuple[Any, Any]:
     try:
         from rliable import library, metrics
     except ImportError as err:
-        hint = 'pip install -e ".[scale]"'
+        from ctr_oct_env.agents.distributed import install_hint
+
+        hint = install_hint()
         raise ValueError(f"the benchmark aggregates need rliable: {hint} ({err})") from None
     return library, metrics
 
@@ -311,7 +314,8 @@ def protocol(outcome: Any) -> str:
         f"{', '.join(spec.tasks)}; {len(outcome.records)} runs finished"
         f" ({', '.join(f'{s:,}' for s in steps)} timesteps), {len(outcome.failed)} failed. "
         f"Each run's best model on {spec.episodes} held-out episodes per condition (seeds "
-        f"1000000–{1000000 + spec.episodes - 1}); servos {', '.join(spec.servos)} on the same "
+        f"{HELD_OUT_SEED}–{HELD_OUT_SEED + spec.episodes - 1}); servos "
+        f"{', '.join(spec.servos)} on the same "
         f"episodes. Wall-clock {outcome.wall_clock_s:.0f} s for the runs this call made "
         f"({len(outcome.skipped)} found finished), training {train:.0f} s summed over runs; "
         f"{outcome.cpus_per_run} CPUs per run.\n\n"

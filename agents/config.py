@@ -34,6 +34,9 @@ import yaml
 
 from ctr_oct_env.agents.wrappers import wrapper_path
 from ctr_oct_env.config import ConfigError, preset_text
+from ctr_oct_env.seeds import EVAL_CALLBACK_SEED_OFFSET as EVAL_CALLBACK_SEED_OFFSET
+from ctr_oct_env.seeds import HELD_OUT_SEED as HELD_OUT_SEED
+from ctr_oct_env.seeds import TUNING_SEED as TUNING_SEED
 
 ALGOS: tuple[str, ...] = ("ppo", "sac", "td3", "sac-her")
 VEC_ENVS: tuple[str, ...] = ("native", "subproc", "dummy")
@@ -52,13 +55,8 @@ RUN_KEYS = (  # the ctr_oct block; env_kwargs and wrapper are read there too (ol
     "vec_env",
 )
 
-# Seed ranges (documented in docs/agents.md): training workers use [seed, seed + n_envs) with
-# seed < EVAL_CALLBACK_SEED_OFFSET; the EvalCallback env uses EVAL_CALLBACK_SEED_OFFSET + seed;
-# sweeps (``ctr-oct sweep``, the tuned servo) evaluate on TUNING_SEED, TUNING_SEED + 1, ...;
-# held-out evaluation (``ctr-oct evaluate``, ``ctr-oct benchmark``) starts at HELD_OUT_SEED.
-EVAL_CALLBACK_SEED_OFFSET = 50_000
-TUNING_SEED = 500_000
-HELD_OUT_SEED = 1_000_000
+# Seed ranges: ctr_oct_env.seeds (training seed < EVAL_CALLBACK_SEED_OFFSET, checkpoint
+# selection, tuning, held-out test), re-exported here for the agents' modules.
 
 
 @dataclass

@@ -1,8 +1,8 @@
 """Ray for ``ctr-oct benchmark`` and ``ctr-oct sweep``: started on loopback, one thread per process.
 
-Ray is an optional dependency (``pip install -e ".[scale]"``) imported by :func:`ray_module`
-only. Two settings keep a Ray node of this machine on the loopback interface, checked with
-``ss -ltnp`` on Ray 2.61 (see docs/agents.md):
+Ray is an optional dependency (the ``scale`` extra, :func:`install_hint`) imported by
+:func:`ray_module` only. Two settings keep a Ray node of this machine on the loopback
+interface, checked with ``ss -ltnp`` on Ray 2.61 (see docs/agents.md):
 
 - ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` (read when ``ray`` is imported): Ray then takes
   127.0.0.1 as the node address, and the GCS, raylet, workers and agents listen on 127.0.0.1
@@ -20,6 +20,7 @@ CPUs it uses (runs do not oversubscribe the cores).
 from __future__ import annotations
 
 import os
+from pathlib import Path
 from types import ModuleType
 from typing import Any
 
@@ -31,7 +32,18 @@ THREAD_ENV = {
     "NUMBA_NUM_THREADS": "1",
 }
 LOOPBACK = "127.0.0.1"
-INSTALL_HINT = 'pip install -e ".[scale]"'
+
+
+def install_hint(extra: str = "scale") -> str:
+    """How to install ``extra``: into this source checkout (``pip install -e``) when the package
+    runs from one, else from the package index (an installed wheel)."""
+    root = Path(__file__).resolve().parent.parent
+    pyproject = root / "pyproject.toml"
+    checkout = pyproject.is_file() and 'name = "ctr-oct-env"' in pyproject.read_text("utf-8")
+    if checkout:
+        return f'pip install -e "{root}[{extra}]"' if root != Path.cwd() else (
+            f'pip install -e ".[{extra}]"')  # fmt: skip
+    return f'pip install "ctr-oct-env[{extra}]"'
 
 
 def ray_module() -> ModuleType:
@@ -41,7 +53,7 @@ def ray_module() -> ModuleType:
     try:
         import ray
     except ImportError as err:
-        raise ValueError(f"this command needs Ray: {INSTALL_HINT} ({err})") from None
+        raise ValueError(f"this command needs Ray: {install_hint()} ({err})") from None
     from ray._private import ray_constants
 
     if ray_constants.ENABLE_RAY_CLUSTER:

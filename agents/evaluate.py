@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -26,12 +26,17 @@ from tqdm import tqdm
 import ctr_oct_env
 from ctr_oct_env import evaluation, publish
 from ctr_oct_env.agents.config import HELD_OUT_SEED
-from ctr_oct_env.agents.loading import PolicySpec, build_policy, resolve_policy
+from ctr_oct_env.agents.loading import (
+    DEFAULT_POLICIES,
+    PolicySpec,
+    build_policy,
+    model_note,
+    resolve_policy,
+)
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import Outcome
 from ctr_oct_env.oct import SAMPLE_PRESETS
 
-DEFAULT_POLICIES: tuple[str, ...] = ("servo", "servo-broyden", "servo-tuned", "ppo", "sac", "pixel")
 BASELINES: tuple[str, ...] = ("servo", "servo-tuned")  # the paper's servo and the tuned one
 DEFAULT_EPISODES = 100
 CONDITIONS: dict[str, bool] = {"nominal": False, "randomized": True}  # randomization on?
@@ -107,11 +112,17 @@ def evaluate(
     plots: bool = True,
     progress: bool = True,
     tolerance_um: float | None = None,
+    say: Callable[[str], None] | None = None,
 ) -> tuple[str, dict[str, Any]]:
     """Run the comparison, write the report folder; return (Markdown tables, results).
 
     ``tolerance_um`` (µm) replaces the config's success radius ξ (``task.tolerance_um``).
+    ``say`` (the command line: a line on stderr) gets the lines for the user before the
+    episodes: that the kernels compile on a first run, which file a model folder stands for.
+    The kernels are compiled (or loaded) on a throwaway env before the timed episodes, so their
+    ms per step leave that time out; the episodes themselves are the same either way.
     """
+    say = say or _quiet
     if tolerance_um is not None:
         base = EnvConfig.from_any(config)
         config = base.replace(task=base.task.replace(tolerance_um=tolerance_um))
@@ -122,7 +133,13 @@ def evaluate(
     if episodes < 1 and not seeds:
         raise ValueError("--episodes must be at least 1")
     seed_list = list(seeds) if seeds else list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
-    specs = [resolve_policy(p) for p in dict.fromkeys(policies)]
+    names = list(dict.fromkeys(policies))
+    specs = [resolve_policy(p) for p in names]
+    for name, spec in zip(names, specs, strict=True):
+        note = model_note(name, spec)
+        if note:
+            say(note)
+    evaluation.compile_notice(len(seed_list), say)  # before the first env: making one compiles
     cells: dict[tuple[str, str], tuple[gym.Env, Any]] = {}
     for cond in conditions:  # build every policy up front: bad input fails before any episode
         cfg = env_config(config, cond)
@@ -133,6 +150,9 @@ def evaluate(
         key: evaluation.batched_env(env.spec.id, len(seed_list), config=env.unwrapped.config)
         for key, (env, _) in cells.items()
     }
+    warm = {(env.spec.id, cond): env for (cond, _), (env, _) in cells.items()}
+    for env in warm.values():  # kernels compiled or loaded here, outside the timed steps
+        evaluation.warm_up(env.spec.id, len(seed_list), config=env.unwrapped.config)
     t0 = time.perf_counter()
     results: dict[str, dict[str, list[Outcome]]] = {c: {} for c in conditions}
     with tqdm(
@@ -180,6 +200,10 @@ def evaluate(
     return md, {"meta": meta, "summary": summary, "results": results, "specs": specs}
 
 
+def _quiet(line: str) -> None:
+    """Says nothing (the default ``say`` of a library call)."""
+
+
 def _spec_meta(spec: PolicySpec) -> dict[str, Any]:
     return {**asdict(spec), "path": str(spec.path) if spec.path else None}
 
@@ -200,7 +224,7 @@ def _write(out: Path, results: dict, summary: dict, meta: dict, md: str) -> None
 
 
 def _write_report(out_dir: Path, md: str, meta: dict[str, Any], figures: list[str]) -> None:
-    text = f"# Evaluation: servo vs agents\n\n{describe(meta)}\n{md}\n"
+    text = f"# Evaluation: servo vs agents\n\n{describe(meta)}\n{md}\n{policy_legend(meta)}\n"
     for fig in figures:
         text += f"![{fig}]({fig})\n\n"
     text += "Files: `episodes.csv` (one row per episode), `episodes.json` (with error and tip "
@@ -217,14 +241,43 @@ def describe(meta: dict[str, Any]) -> str:
         f"{seeds[0]}–{seeds[-1]} (the same starts and targets for every policy), task "
         f"{meta['task'] or 'from the config (default xy)'}"
         + (f", ξ = {meta['tolerance_um']:g} µm" if meta.get("tolerance_um") is not None else "")
-        + f"; wall-clock {meta['wall_clock_s']} s.\n"
-        "\nSuccess: the episode ended with the tracked error within ξ *and* the true error "
-        "within ξ. Final error: true error at the last iteration. Iterations to success count "
-        "every env step of successful episodes, the servo's probing moves included. Brackets: "
-        "95 % percentile-bootstrap intervals over episodes (scipy.stats.bootstrap). IQM: "
-        "interquartile mean. Straightness: true tip path length / start-to-end distance. "
-        "Failures: lost track, tip out of field, solver failure, or an episode that raised.\n"
+        + f"; wall-clock {meta['wall_clock_s']} s.\n\n{DEFINITIONS}"
     )
+
+
+DEFINITIONS = (  # what the tables' figures mean (report.md, the published protocol, stdout)
+    "Success: the episode ended with the tracked error within ξ *and* the true error "
+    "within ξ. Final error: true error at the last iteration. Iterations to success count "
+    "every env step of successful episodes, the servo's probing moves included. Brackets: "
+    "95 % percentile-bootstrap intervals over episodes (scipy.stats.bootstrap). IQM: "
+    "interquartile mean. Straightness: true tip path length / start-to-end distance. "
+    "Failures: lost track, tip out of field, solver failure, or an episode that raised.\n"
+)
+SERVO_LEGEND = {  # the servo variants of agents/loading.py (baselines/servos.py), in a phrase
+    "servo": "the paper's visual servo (probing-move Jacobian, Δq = −λ Ĵ⁻¹ e) at λ = 0.1",
+    "servo-broyden": "the paper's servo with rank-one Broyden updates of its Jacobian",
+    "servo-adaptive": "the paper's servo with an adaptive gain λ(‖e‖)",
+    "servo-broyden-adaptive": "the paper's servo with Broyden updates and the adaptive gain",
+    "servo-tuned": "the servo with every parameter chosen by `ctr-oct sweep servo` on tuning "
+    "seeds (never the held-out ones), frozen in configs/servo_tuned.yaml",
+}
+
+
+def policy_legend(meta: dict[str, Any]) -> str:
+    """What each evaluated policy is, a line each (report.md and the command's stdout)."""
+    lines = []
+    for p in meta["policies"]:
+        what = SERVO_LEGEND.get(p["name"], "a servo variant")
+        if p["kind"] == "agent":
+            algo = str((p.get("meta") or {}).get("algo", "?")).upper()
+            what = f"{algo} agent on {p['env_id']} ({p['path']})"
+        lines.append(f"- {p['name']}: {what}")
+    return "Policies:\n" + "\n".join(lines) + "\n"
+
+
+def legend(meta: dict[str, Any]) -> str:
+    """The legend printed under the tables: the policies, then what the figures mean."""
+    return f"{policy_legend(meta)}\n{DEFINITIONS}"
 
 
 def publish_results(result: dict[str, Any], report_dir: Path, command: str, folder: Path) -> None:
@@ -308,7 +361,9 @@ def _first_good_evaluation(meta: dict[str, Any]) -> str:
 
 
 def _folder_kb(folder: Path) -> float:
-    return sum(f.stat().st_size for f in folder.iterdir() if f.is_file()) / 1e3
+    """The size of what loading a model reads: its zips and pickles (not the card or claims)."""
+    files = [f for f in folder.iterdir() if f.is_file() and f.suffix in (".zip", ".pkl")]
+    return sum(f.stat().st_size for f in files) / 1e3
 
 
 COMPARED = (  # (aggregate key, what it is, unit, higher is better)

@@ -84,6 +84,10 @@ def write_meta(model_dir: str | Path, key: str, measure: Any) -> Any:
     meta = json.loads(meta_file.read_text())
     meta[key] = value
     meta_file.write_text(dumps(meta) + "\n")
+    from ctr_oct_env.agents.model_card import CARD, card
+
+    if (folder / CARD).is_file():  # a model card is rewritten with the claims it shows
+        (folder / CARD).write_text(card(folder))
     return value
 
 

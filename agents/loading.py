@@ -34,6 +34,9 @@ MODELS_DIR = Path(ctr_oct_env.__file__).resolve().parent / "models"
 SHIPPED: dict[str, str] = {"ppo": "ppo_coords", "sac": "sac_coords", "pixel": "ppo_image"}
 ALGO_OF_POLICY_MODULE = {"stable_baselines3.sac": "sac", "stable_baselines3.td3": "td3"}
 SERVO_ENV = "CTROCT-Coords-v0"
+# what ``ctr-oct evaluate`` compares when no --policies is given (here, so that the command
+# line's help can name them without importing the evaluation)
+DEFAULT_POLICIES: tuple[str, ...] = ("servo", "servo-broyden", "servo-tuned", "ppo", "sac", "pixel")
 
 
 class AgentPolicy:
@@ -121,6 +124,18 @@ def _model_files(path: Path) -> tuple[Path, Path]:
     if not path.is_file():
         raise FileNotFoundError(f"model file {path} not found")
     return path, path.parent
+
+
+def model_note(name: str, spec: PolicySpec) -> str | None:
+    """Which file a policy given as a folder stands for (one line), None for the others: a run
+    folder of ``ctr-oct train`` is its final ``model.zip``, not its ``best_model.zip``."""
+    if spec.kind != "agent" or spec.path is None or name in SHIPPED or not Path(name).is_dir():
+        return None
+    note = f"{name}: evaluating {spec.path}"
+    best = spec.path.with_name("best_model.zip")
+    if spec.path.name == "model.zip" and best.is_file():
+        note += f" (the run's final model; pass {best} for the EvalCallback's best)"
+    return note
 
 
 def _zip_info(zip_path: Path) -> tuple[str, str]:

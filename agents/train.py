@@ -101,22 +101,26 @@ def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, 
 
     ``kind``: "native" (the id's batched vector env through :class:`NativeVecEnv`), "subproc"
     (one process per env) or "dummy" (in process, one after the other); all three give the same
-    transitions for the same seeds.
+    transitions for the same seeds. "single" is "dummy" behind the SB3 wrappers of "native"
+    (VecMonitor, the wrapper's vector form), so that VecNormalize statistics sync from a native
+    training env to it: the EvalCallback's env of one, faster than a native vector env of one.
     """
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
     from ctr_oct_env.agents.wrappers import VECTOR_FORMS, wrapper_class, wrapper_path
 
-    if kind == "native":
+    if kind in ("native", "single"):
         import gymnasium as gym
 
         from ctr_oct_env.agents.vec_env import NativeVecEnv
 
-        native = gym.make_vec(
-            cfg.env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **cfg.env_kwargs
-        )
-        venv = NativeVecEnv(native)
+        if kind == "native":
+            mode = "vector_entry_point"
+            native = gym.make_vec(cfg.env_id, n_envs, vectorization_mode=mode, **cfg.env_kwargs)
+            venv = NativeVecEnv(native)
+        else:
+            venv = DummyVecEnv([lambda: gym.make(cfg.env_id, **cfg.env_kwargs)] * n_envs)
         venv.seed(seed)
         filename = None
         if monitor_dir is not None:
@@ -145,9 +149,70 @@ def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, 
     )
 
 
+def eval_every(cfg: TrainConfig, rollout: int | None = None) -> int:
+    """Callback calls between two evaluations of the EvalCallback.
+
+    ``eval_freq`` counts env steps of the whole vector env, so an evaluation comes every
+    ``eval_freq // n_envs`` calls (at least one). For an on-policy algorithm (``rollout``: its
+    ``n_steps``, the calls of one rollout) the interval is at least one rollout: the policy
+    changes only at an update, and two evaluations between the same two updates would evaluate
+    the same policy. A run that ends before its first evaluation evaluates once at its end
+    (``SeededEval``), so no run goes without one.
+    """
+    calls = max(cfg.eval_freq // max(cfg.n_envs, 1), 1)
+    return max(calls, rollout) if rollout is not None else calls
+
+
+def planned_steps(remaining: int, n_envs: int, rollout: int | None) -> int:
+    """The env steps ``learn(remaining)`` takes: whole rollouts of ``rollout x n_envs`` steps
+    (on-policy), else whole steps of the vector env."""
+    chunk = n_envs * (rollout or 1)
+    return -(-remaining // chunk) * chunk
+
+
+def _progress_callback(total: int) -> Any:
+    """A tqdm progress bar of the run's env steps on stderr, shown when stderr is a terminal
+    (SB3's own bar needs ``rich``); the evaluations show in its postfix."""
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    class Progress(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.bar: Any = None
+
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, unit="step", file=sys.stderr, disable=None,
+                            dynamic_ncols=True, desc="training")  # fmt: skip
+
+        def _on_step(self) -> bool:
+            step = self.training_env.num_envs
+            if self.bar.n + step > self.bar.total:  # an off-policy train_freq chunk went past
+                self.bar.total = self.bar.n + step
+            self.bar.update(step)
+            return True
+
+        def note(self, text: str) -> None:
+            if self.bar is not None:
+                self.bar.set_postfix_str(text)
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    return Progress()
+
+
 def _callbacks(
-    cfg: TrainConfig, out: Path, venv: Any, eval_env: Any, t_start: float, eval_wall_s: list
+    cfg: TrainConfig,
+    out: Path,
+    eval_env: Any,
+    t_start: float,
+    eval_wall_s: list,
+    rollout: int | None = None,
+    progress: Any = None,
 ) -> list[Any]:
+    """The EvalCallback (every :func:`eval_every` calls, and at the end of a run that had no
+    evaluation), the CheckpointCallback and, when given, the progress bar ``progress``."""
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
     class SaveStats(BaseCallback):
@@ -161,23 +226,42 @@ def _callbacks(
 
     class SeededEval(EvalCallback):
         """EvalCallback whose every evaluation replays the same seeded episodes; it also notes
-        when (wall-clock s since the run started) each evaluation ended."""
+        when (wall-clock s since the run started) each evaluation ended, and evaluates the final
+        model of a run that ended before its first evaluation."""
 
         def _on_step(self) -> bool:
-            due = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
-            if due:
-                self.eval_env.seed(EVAL_CALLBACK_SEED_OFFSET + cfg.seed)
-            going_on = super()._on_step()
-            if due:
-                eval_wall_s.append(round(time.perf_counter() - t_start, 1))
+            if self.n_calls % self.eval_freq == 0:
+                return self.evaluate()
+            return True
+
+        def evaluate(self) -> bool:
+            self.eval_env.seed(EVAL_CALLBACK_SEED_OFFSET + cfg.seed)
+            if progress is not None:
+                progress.note(f"evaluating {self.n_eval_episodes} episodes")
+            every, self.eval_freq = self.eval_freq, 1  # EvalCallback evaluates when it divides
+            try:
+                going_on = super()._on_step()
+            finally:
+                self.eval_freq = every
+            eval_wall_s.append(round(time.perf_counter() - t_start, 1))
+            if progress is not None:
+                done = self._is_success_buffer  # this evaluation's, if the env reports it
+                rate = f", success {np.mean(done):.0%}" if done else ""
+                progress.note(f"eval at {self.num_timesteps}: return {self.last_mean_reward:.3g}"
+                              f"{rate}")  # fmt: skip
             return going_on
+
+        def _on_training_end(self) -> None:
+            if not eval_wall_s:
+                self.num_timesteps = self.model.num_timesteps
+                self.evaluate()
 
     per_env = max(cfg.n_envs, 1)
     evaluate = SeededEval(
         eval_env,
         callback_on_new_best=SaveStats(),
         n_eval_episodes=cfg.eval_episodes,
-        eval_freq=max(min(cfg.eval_freq, cfg.n_timesteps) // per_env, 1),  # at least one
+        eval_freq=eval_every(cfg, rollout),
         log_path=str(out),
         best_model_save_path=str(out),
         deterministic=True,
@@ -190,7 +274,7 @@ def _callbacks(
         save_replay_buffer=cfg.algo in OFF_POLICY,
         save_vecnormalize=cfg.normalize is not None,
     )
-    return [evaluate, checkpoint]
+    return [evaluate, checkpoint] + ([progress] if progress is not None else [])
 
 
 def _vecnormalize(cfg: TrainConfig, venv: Any, training: bool, stats: Path | None) -> Any:
@@ -219,8 +303,10 @@ def train(
 ) -> Path:
     """Train ``cfg`` into the folder ``out``; returns the folder.
 
-    ``callbacks`` (SB3 callbacks) run after the run's own evaluation and checkpoint callbacks:
-    ``ctr-oct sweep`` reports its trials' intermediate results through one.
+    ``progress_bar``: a tqdm bar on stderr, shown when stderr is a terminal. ``callbacks`` (SB3
+    callbacks) run after the run's own evaluation, checkpoint and progress callbacks: ``ctr-oct
+    sweep`` reports its trials' intermediate results through one. A PPO run asked for fewer
+    timesteps than one rollout says on stderr that it trains one whole rollout.
     """
     import stable_baselines3 as sb3
     import torch
@@ -245,7 +331,9 @@ def train(
     venv = make_vec(cfg, cfg.n_envs, cfg.seed, str(out / "monitor"), cfg.vec_env)
     stats = checkpoint_sibling(resume_path, "vecnormalize") if resume_path else None
     venv = _vecnormalize(cfg, venv, training=True, stats=stats)
-    eval_kind = "native" if cfg.vec_env == "native" else "dummy"
+    # the eval env is one env in process, wrapped as the training env is so that its VecNormalize
+    # statistics sync: a native vector env of one steps slower and gives the same episodes
+    eval_kind = "single" if cfg.vec_env == "native" else "dummy"
     eval_env = make_vec(cfg, 1, EVAL_CALLBACK_SEED_OFFSET + cfg.seed, None, eval_kind)
     eval_env = _vecnormalize(cfg, eval_env, training=False, stats=None)
     tb = str(out / "tb") if util.find_spec("tensorboard") is not None else None
@@ -273,11 +361,19 @@ def train(
         if cfg.distill:  # a resumed model is distilled further (new rounds, new data)
             distill_log = _distill(model, cfg)
         remaining = max(cfg.n_timesteps - model.num_timesteps, 0)
+        rollout = int(model.n_steps) if cfg.algo not in OFF_POLICY else None
+        steps = planned_steps(remaining, venv.num_envs, rollout)
+        if rollout is not None and 0 < remaining < rollout * venv.num_envs:
+            print(f"note: {remaining} timesteps is less than one {ALGO_CLASSES[cfg.algo]} rollout"
+                  f" (n_steps {rollout} x {venv.num_envs} envs): the run will train {steps} "
+                  "steps, one rollout", file=sys.stderr)  # fmt: skip
+        progress = _progress_callback(steps) if progress_bar else None
+        run_callbacks = _callbacks(cfg, out, eval_env, t_start, eval_wall_s, rollout, progress)
         t0 = time.perf_counter()
         model.learn(
             remaining,
-            callback=[*_callbacks(cfg, out, venv, eval_env, t_start, eval_wall_s), *callbacks],
-            progress_bar=progress_bar and _has_progress_bar(),
+            callback=[*run_callbacks, *callbacks],
+            progress_bar=False,  # SB3's bar needs rich: the run's own tqdm bar is in run_callbacks
             reset_num_timesteps=resume_path is None,
             tb_log_name=cfg.algo,
         )
@@ -341,10 +437,6 @@ def _distill(model: Any, cfg: TrainConfig) -> dict[str, Any]:
     env = gym.make(cfg.env_id, **cfg.env_kwargs)
     teacher, _ = make_policy(teacher_name, gym.make(env_id_of(teacher_name)))
     return {"teacher": teacher_name, **distill(model, env, teacher, seed=cfg.seed, **opts)}
-
-
-def _has_progress_bar() -> bool:
-    return util.find_spec("tqdm") is not None and util.find_spec("rich") is not None
 
 
 def _evaluations(out: Path, wall_s: list[float]) -> list[dict[str, float]]:

@@ -8,8 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
-
-HELD_OUT_SEED = 1_000_000
+from ctr_oct_env.seeds import HELD_OUT_SEED
 
 
 def servo_path_3d(seed: int = HELD_OUT_SEED, gain: float = 0.3) -> dict[str, np.ndarray]:

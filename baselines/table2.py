@@ -9,6 +9,7 @@ and its improved variants, and writes a Markdown table, CSVs and figures in the 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -102,12 +103,21 @@ def markdown(results: list[tuple[Row, str, dict[str, Any]]]) -> str:
                 f"{a['iterations_mean']:.1f}",
                 f"{a['iterations_without_probing_mean']:.1f}",
                 f"{a['final_error_mean_um'].value:.1f} / {a['final_error_median_um'].value:.1f}"
-                f" / {a['final_error_sd_um']:.1f}",
+                f" / {_sd(a)}",
                 f"{100 * a['success_rate'].value:.0f} %",
                 f"{a['straightness_median']:.2f}",
             ]
         )
     return evaluation.markdown_table(header, rows)
+
+
+def _sd(a: dict[str, Any]) -> str:
+    """The final error's sample sd (µm), or why there is none (it takes two episodes)."""
+    sd = a["final_error_sd_um"]
+    if np.isfinite(sd):
+        return f"{sd:.1f}"
+    n = a["final_error_mean_um"].n  # episodes with a finite final error
+    return f"n/a ({n} episode{'' if n == 1 else 's'})"
 
 
 def plots(out: Path, by_row: dict[tuple[Row, str], list[EpisodeRecord]], config: Any) -> list[str]:
@@ -159,13 +169,19 @@ def run_table2(
     servos: tuple[str, ...] = GAIN_VARIANTS,
     config: Any = None,
     progress: bool = True,
+    say: Callable[[str], None] | None = None,
 ) -> tuple[str, dict[str, Any]]:
-    """Every row × servo over ``episodes`` seeds; writes the report; returns (Markdown, summary)."""
+    """Every row × servo over ``episodes`` seeds; writes the report; returns (Markdown, summary).
+
+    ``say`` (the command line: a line on stderr) is told when the kernels compile (a first run).
+    """
     unknown = [s for s in servos if s not in SERVOS]
     if unknown:
         raise ValueError(f"unknown servo(s) {unknown}; choose from {list(SERVOS)}")
     if episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {episodes}")
+    if say is not None:
+        evaluation.compile_notice(episodes, say)  # before the first env: making one compiles
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed, seed + episodes))

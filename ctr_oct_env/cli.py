@@ -6,8 +6,54 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 Handler = Callable[[argparse.Namespace], int]
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Each option's default after its help (not for flags, options left unset, or a help that
+    names its default in words); descriptions wrapped paragraph by paragraph, and a paragraph
+    that starts indented (a list) kept line for line."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if action.default is None or action.default is False or "default" in text:
+            return text
+        return super()._get_help_string(action)
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        fill = argparse.HelpFormatter._fill_text
+        return "\n\n".join(
+            "\n".join(self._item(line, width, indent) for line in par.splitlines())
+            if par.startswith(" ")
+            else fill(self, par, width, indent)
+            for par in text.split("\n\n")
+        )
+
+    @staticmethod
+    def _item(line: str, width: int, indent: str) -> str:
+        """A list line ``  name  what it is``, wrapped under its text."""
+        import re
+        import textwrap
+
+        head = re.match(r"\s*\S+\s+", line)
+        hang = " " * (head.end() if head else 0)
+        return textwrap.fill(line, width, initial_indent=indent, subsequent_indent=indent + hang,
+                             drop_whitespace=True, replace_whitespace=False)  # fmt: skip
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser with :class:`HelpFormatter` (its subcommands' parsers are Parsers)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
+def _takes(what: str, duration: str) -> str:
+    """A command's description: what it does, then roughly how long it takes."""
+    return f"{what}\n\nTakes {duration}."
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -17,11 +63,34 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_phrase(name: str) -> str:
+    """The first sentence of bench module ``name``'s docstring, after its ``ctr-oct bench NAME``
+    label (read from the source: importing every bench would slow every command down)."""
+    import ast
+    import importlib.util
+
+    origin = importlib.util.find_spec(f"ctr_oct_env.bench.{name}").origin
+    doc = ast.get_docstring(ast.parse(Path(origin).read_text(encoding="utf-8"))) or ""
+    first = " ".join(doc.split("\n\n")[0].split())
+    first = first.split(": ", 1)[1] if first.startswith("``") and ": " in first else first
+    return first.split(". ")[0].removesuffix(".")
+
+
 def _add_bench(sub: argparse._SubParsersAction) -> None:
     from ctr_oct_env.bench import BENCHES
 
-    p = sub.add_parser("bench", help="measure simulator speed on this machine")
-    p.add_argument("name", choices=BENCHES)
+    width = max(map(len, BENCHES))
+    names = "\n".join(f"  {n:<{width}}  {_bench_phrase(n)}" for n in BENCHES)
+    p = sub.add_parser(
+        "bench",
+        help="measurements on this machine: simulator speed, evaluations and studies",
+        description=_takes(
+            "Measurements on this machine: the simulator's speed, evaluations and studies of its "
+            f"parts. Each prints a table (--json: the figures). NAME, one of:\n\n{names}",
+            "from seconds to tens of minutes, depending on NAME (--quick: a smoke run)",
+        ),
+    )
+    p.add_argument("name", choices=BENCHES, metavar="NAME", help="the measurement (see above)")
     p.add_argument("--json", action="store_true", help="print one JSON object of the figures")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke run)")
     _add_publish(p)
@@ -70,12 +139,18 @@ def _render(args: argparse.Namespace) -> int:
 
 def _add_render(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "render", help="write a B-scan PNG and a GIF of the servo moving the tip (tracked, drawn)"
+        "render",
+        help="write a B-scan PNG and a GIF of the servo moving the tip (tracked, drawn)",
+        description=_takes(
+            "A B-scan PNG, the same start under the legacy imager beside it, and a GIF of the "
+            "servo moving the tip (the tracked position drawn).",
+            "seconds (--volume: about a minute)",
+        ),
     )
-    p.add_argument("--out", default="render", help="output folder (default: ./render)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="render", help="output folder")
+    p.add_argument("--seed", type=int, default=0, help="episode seed: the start and the target")
     p.add_argument("--steps", type=int, default=60, help="GIF frames (control iterations)")
-    p.add_argument("--fps", type=float, default=8.0)
+    p.add_argument("--fps", type=float, default=8.0, help="GIF frames per second")
     p.add_argument("--volume", action="store_true",
                    help="the 3-D task instead: C-scan slices and the 3-D servo's tip path")
     _add_publish(p)
@@ -83,15 +158,16 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
 
 
 def _servo(args: argparse.Namespace) -> int:
+    if not args.table2:
+        raise ValueError("nothing to do: pass --table2 (the paper's Table II protocol)")
     from ctr_oct_env.baselines.servos import GAIN_VARIANTS
     from ctr_oct_env.baselines.table2 import headline, run_table2
 
-    if not args.table2:
-        raise ValueError("nothing to do: pass --table2 (the paper's Table II protocol)")
     servos = tuple(args.servos) if args.servos else GAIN_VARIANTS
     table, result = run_table2(
-        args.out, episodes=args.episodes, seed=args.seed, servos=servos, config=args.config
-    )
+        args.out, episodes=args.episodes, seed=args.seed, servos=servos, config=args.config,
+        say=lambda line: print(line, file=sys.stderr, flush=True),
+    )  # fmt: skip
     print(table)
     print(headline(result["results"]))
     print(f"report written to {args.out}/")
@@ -118,12 +194,24 @@ def _publish_table2(args: argparse.Namespace, result: dict) -> None:
 
 
 def _add_servo(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("servo", help="the paper's visual servo: Table II in simulation")
-    p.add_argument("--table2", action="store_true", help="run the paper's Table II protocol")
+    p = sub.add_parser(
+        "servo",
+        help="the paper's visual servo: Table II in simulation (needs --table2)",
+        description=_takes(
+            "The paper's Table II protocol in simulation (X, Y and 2-D rows at the paper's λ and "
+            "ξ) for the servo and its variants: a table, CSVs and figures in the paper's style. "
+            "It does nothing without --table2 (the only protocol so far).",
+            "a few minutes with the defaults on a 2-core machine",
+        ),
+    )
+    p.add_argument("--table2", action="store_true", help="run the paper's Table II protocol "
+                   "(required: without it the command stops with an error)")  # fmt: skip
     p.add_argument("--episodes", type=int, default=30, help="seeded episodes per row")
     p.add_argument("--seed", type=int, default=1000, help="first episode seed")
     p.add_argument(
-        "--servos", nargs="*", help="servo, servo-broyden, servo-adaptive, servo-broyden-adaptive"
+        "--servos",
+        nargs="*",
+        help="servo, servo-broyden, servo-adaptive, servo-broyden-adaptive (default: all four)",
     )
     p.add_argument("--config", default=None, help="env preset or YAML (default: the built-in)")
     p.add_argument("--out", default="reports/table2", help="report folder")
@@ -142,6 +230,8 @@ def _add_publish(p: argparse.ArgumentParser) -> None:
 
 
 def _train(args: argparse.Namespace) -> int:
+    if args.timesteps is not None and args.timesteps < 1:
+        raise ValueError(f"--timesteps must be a positive number of steps, got {args.timesteps}")
     from ctr_oct_env.agents.config import SHORT_NAMES, load_config
     from ctr_oct_env.agents.train import train
 
@@ -164,9 +254,21 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     from ctr_oct_env.agents.config import ALGOS, VEC_ENVS
     from ctr_oct_env.registration import ENV3D_IDS, ENV_IDS
 
-    p = sub.add_parser("train", help="train an SB3 agent (PPO, SAC, TD3, SAC+HER)")
-    p.add_argument("--algo", required=True, choices=ALGOS)
-    p.add_argument("--env", default="CTROCT-Coords-v0", choices=ENV_IDS + ENV3D_IDS)
+    p = sub.add_parser(
+        "train",
+        help="train an SB3 agent (PPO, SAC, TD3, SAC+HER)",
+        description=_takes(
+            "Train a stable-baselines3 agent on an env id with the config of "
+            "configs/agents/ALGO_ENV.yaml (rl-zoo3 format): the model, its best model, "
+            "VecNormalize statistics, meta.json and a learning curve go to the run folder, which "
+            "`ctr-oct evaluate --policies RUN` evaluates.",
+            "minutes to tens of minutes with the shipped configs on a 2-core machine "
+            "(--timesteps: less)",
+        ),
+    )
+    p.add_argument("--algo", required=True, choices=ALGOS, help="the algorithm (required)")
+    p.add_argument("--env", default="CTROCT-Coords-v0", choices=ENV_IDS + ENV3D_IDS,
+                   metavar="ENV", help=f"env id: {', '.join(ENV_IDS + ENV3D_IDS)}")  # fmt: skip
     p.add_argument("--config", default=None, help="YAML (default: configs/agents/ALGO_ENV.yaml)")
     p.add_argument("--seed", type=int, default=None, help="overrides the config's seed")
     p.add_argument("--timesteps", type=int, default=None, help="overrides n_timesteps")
@@ -209,6 +311,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from ctr_oct_env.agents.evaluate import (
         DEFAULT_POLICIES,
         evaluate,
+        legend,
         publish_results,
         publish_samples,
         sample_conditions,
@@ -230,8 +333,10 @@ def _evaluate(args: argparse.Namespace) -> int:
         conditions=conditions,
         progress=not args.no_progress,
         tolerance_um=args.tolerance_um,
+        say=lambda line: print(line, file=sys.stderr, flush=True),
     )
     print(md)
+    print(legend(result["meta"]))
     print(f"report written to {args.out}/report.md")
     if args.publish and args.tolerance_um is not None:
         _publish_tolerance(args, result)
@@ -266,11 +371,18 @@ def _publish_tolerance(args: argparse.Namespace, result: dict) -> None:
 
 
 def _add_evaluate(sub: argparse._SubParsersAction) -> None:
+    from ctr_oct_env.agents.loading import DEFAULT_POLICIES
+
     p = sub.add_parser(
         "evaluate",
         help="servo vs trained agents on held-out seeded episodes",
-        description="Compare policies on the same held-out starts and targets, nominal and "
-        "domain-randomized. Loading a model file unpickles it (runs code): trusted files only.",
+        description=_takes(
+            "Compare policies on the same held-out starts and targets, nominal and "
+            "domain-randomized; prints a table per condition with its legend and writes the "
+            "report folder. Loading a model file unpickles it (runs code): trusted files only.",
+            "a few minutes with the defaults on a 2-core machine, and a minute or a few more on "
+            "the first run (the kernels compile)",
+        ),
     )
     p.add_argument(
         "--env",
@@ -283,8 +395,10 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         "--policies",
         nargs="+",
         default=None,
+        metavar="POLICY",
         help="servo, servo-broyden, servo-adaptive, servo-broyden-adaptive, servo-tuned, "
-        "ppo, sac, pixel (shipped) or model folders / zips",
+        "ppo, sac, pixel (shipped) or model folders / zips (a run folder: its final model.zip) "
+        f"(default: {' '.join(DEFAULT_POLICIES)})",
     )
     p.add_argument("--episodes", type=int, default=100, help="held-out episodes per policy")
     p.add_argument(
@@ -361,6 +475,13 @@ def _add_claim(sub: argparse._SubParsersAction) -> None:
         "claim",
         help="measure a model's held-out figures and write them into its meta.json "
         "(with --from-run: export a training run into the model folder first)",
+        description=_takes(
+            "Measure a model's held-out figures (the protocol of ctr-oct evaluate, nominal and "
+            "randomized) and write them into its meta.json; with --from-run, export a training "
+            "run into the model folder first.",
+            "a few minutes with the default episodes on a 2-core machine (the pixel agents: "
+            "longer)",
+        ),
     )
     p.add_argument(
         "model", help="shipped name (ppo, sac, pixel; 3-D: sac3d, ppo3d, pixel3d) or model folder"
@@ -382,9 +503,26 @@ def _add_claim(sub: argparse._SubParsersAction) -> None:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from ctr_oct_env import publish
+    from ctr_oct_env import fingerprint, publish
 
+    if args.fingerprints:
+        current, recorded = fingerprint.fingerprints(), fingerprint.recorded()
+        for env_id, value in current.items():
+            was = recorded.get(env_id)
+            print(f"{env_id}: {value}" + ("" if value == was else f" (recorded: {was})"))
+        if args.write:
+            print(f"wrote {fingerprint.write(current)}")
+        return 0 if args.write or current == recorded else 1
+    if args.write:
+        print("ctr-oct report: --write goes with --fingerprints", file=sys.stderr)
+        return 2
     root = Path(args.root)
+    if args.check:
+        found = publish.stale(root / publish.RESULTS_DIR)
+        for name, why in found.items():
+            print(f"{publish.RESULTS_DIR / name}.md: {why}")
+        print(f"{len(found)} stale result file(s)" if found else "no stale result files")
+        return 1 if found else 0
     docs = publish.documents(root)
     if not docs:
         raise FileNotFoundError(f"no README.md or docs/*.md under {root}")
@@ -398,8 +536,28 @@ def _add_report(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "report",
         help="copy the published result files (docs/results/*.md) into the README and docs",
+        description=_takes(
+            "Copy the published result files (docs/results/*.md) into the result blocks of the "
+            "README and docs/*.md.",
+            "a second",
+        ),
     )
     p.add_argument("--root", default=".", help="repository root (default: the current folder)")
+    p.add_argument(
+        "--fingerprints",
+        action="store_true",
+        help="instead: each id's behavioural fingerprint (a hash of a fixed rollout, "
+        "ctr_oct_env.fingerprint) against the recorded one; exit 1 if any differs",
+    )
+    p.add_argument(
+        "--write", action="store_true", help="with --fingerprints: record the current ones"
+    )
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="instead: list the result files measured on another simulator than the current "
+        "one (their fingerprints differ); exit 1 if there is any",
+    )
     p.set_defaults(handler=_report)
 
 
@@ -448,9 +606,13 @@ def _add_benchmark(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "benchmark",
         help="train and evaluate every run of a spec on Ray; rliable aggregates across seeds",
-        description="Agents x seeds x tasks of a benchmark spec, each trained as ctr-oct train "
-        "does and evaluated on the held-out seeds, as Ray tasks; finished runs are skipped, a "
-        "failed run is retried once. Aggregates across runs with rliable.",
+        description=_takes(
+            "Agents x seeds x tasks of a benchmark spec, each trained as ctr-oct train does and "
+            "evaluated on the held-out seeds, as Ray tasks; finished runs are skipped, a failed "
+            "run is retried once. Aggregates across runs with rliable.",
+            "hours with the default spec on a 2-core machine (every run trains); --timesteps and "
+            "--seeds make a short one",
+        ),
     )
     p.add_argument("--spec", default="default", help="shipped spec (default, pixels) or YAML")
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="override the seeds")
@@ -509,9 +671,13 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sweep",
         help="tune an agent's hyperparameters or the servo: Ray Tune, Optuna, ASHA",
-        description="Ray Tune with an Optuna search and ASHA early stopping, scored on tuning "
-        "seeds (500000, ...; never the held-out ones). Writes best.yaml: an rl-zoo3 config "
-        "(agents) or the servo's parameters in the format of configs/servo_tuned.yaml.",
+        description=_takes(
+            "Ray Tune with an Optuna search and ASHA early stopping, scored on tuning seeds "
+            "(500000, ...; never the held-out ones). Writes best.yaml: an rl-zoo3 config (agents) "
+            "or the servo's parameters in the format of configs/servo_tuned.yaml.",
+            "tens of minutes (the servo) to hours (an agent: every trial trains) with the "
+            "defaults on a 2-core machine",
+        ),
     )
     p.add_argument("target", choices=TARGETS, help="servo or an algorithm")
     p.add_argument("--env", default="CTROCT-Coords-v0", help="env id (the servo: Coords only)")
@@ -566,13 +732,20 @@ def _bridge_run(args: argparse.Namespace) -> int:
         ep = run_on_bench(controller, args.episode, (x, y), log, progress=not args.no_progress)
     finally:
         controller.close()
+    if ep.reason == "bench_unavailable":
+        print(f"ctr-oct bridge run: no bench answered ({ep.error}). Is `ctr-oct bridge sim` or "
+              "the bench running there? No episode ran; no iteration log written.",
+              file=sys.stderr)  # fmt: skip
+        return 1
+    tracked = (f"tracked error {ep.final_tracked_error_um:.1f} µm" if ep.records
+               else "no measurement received")  # fmt: skip
     print(
-        f"episode {ep.episode} ended: {ep.reason} after {ep.iterations} iterations, tracked "
-        f"error {ep.final_tracked_error_um:.1f} µm, {ep.wall_s:.1f} s"
+        f"episode {ep.episode} ended: {ep.reason} after {ep.iterations} iterations, {tracked}, "
+        f"{ep.wall_s:.1f} s"
         + ("" if ep.stopped else " (STOP not confirmed by both nodes)")
         + (f"; {ep.error}" if ep.error else "")
     )
-    print(f"iteration log: {log}")
+    print(f"iteration log: {log}" if ep.records else "no iteration log (no iteration)")
     return 0 if ep.reason == "reached" else 1
 
 
@@ -580,11 +753,23 @@ def _add_bridge(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bridge",
         help="run a policy against a bench over UDP, or start the simulated bench",
-        description="The bench bridge (docs/bridge.md): `bridge sim` starts the simulated robot "
-        "and imaging nodes, `bridge run` runs one episode of a policy against a bench.",
+        description=_takes(
+            "The bench bridge (docs/bridge.md): `bridge sim` starts the simulated robot and "
+            "imaging nodes, `bridge run` runs one episode of a policy against a bench.",
+            "as long as it is left running (`bridge sim`: until Ctrl-C, --episodes or "
+            "--duration) or one episode (`bridge run`: seconds to a minute)",
+        ),
     )
     modes = p.add_subparsers(dest="mode", required=True)
-    sim = modes.add_parser("sim", help="the simulated bench: robot and imaging node processes")
+    sim = modes.add_parser(
+        "sim",
+        help="the simulated bench: robot and imaging node processes",
+        description=_takes(
+            "The simulated bench: the simulator split into a robot node and an imaging node, "
+            "each a process answering on UDP.",
+            "until Ctrl-C, --episodes or --duration",
+        ),
+    )
     sim.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1)")
     sim.add_argument("--port", type=int, default=5600, help="robot node port (0: any free one)")
     sim.add_argument("--imaging-port", type=int, default=None, help="default: --port + 1")
@@ -594,7 +779,13 @@ def _add_bridge(sub: argparse._SubParsersAction) -> None:
     sim.add_argument("--episodes", type=int, default=None, help="exit after this many episodes")
     sim.add_argument("--duration", type=float, default=None, help="exit after this many s")
     run = modes.add_parser(
-        "run", help="one episode of a policy against a bench (exit 0 if it reached the target)"
+        "run",
+        help="one episode of a policy against a bench (exit 0 if it reached the target)",
+        description=_takes(
+            "One episode of a policy against a bench (real or `ctr-oct bridge sim`) over UDP, "
+            "a CSV row per iteration; exit 0 if it reached the target.",
+            "seconds to a minute; a bench that does not answer is given up after a few seconds",
+        ),
     )
     run.add_argument("--policy", required=True,
                      help="servo, servo-broyden, ..., ppo, sac, pixel or a model folder / zip")
@@ -614,6 +805,25 @@ def _add_bridge(sub: argparse._SubParsersAction) -> None:
     run.set_defaults(handler=_bridge_run)
 
 
+def _add_cards(sub: argparse._SubParsersAction) -> None:
+    def cards(args: argparse.Namespace) -> int:
+        from ctr_oct_env.agents.model_card import main
+
+        return main(check=args.check)
+
+    p = sub.add_parser(
+        "cards",
+        help="write each shipped model folder's README.md (its model card) from its meta.json",
+        description="Model cards of ctr_oct_env/models/*/: what the model observes, how it was "
+        "trained, its claimed figures and how to load it, generated from meta.json (run it "
+        "after ctr-oct claim). Takes a second or two.",
+    )
+    p.add_argument(
+        "--check", action="store_true", help="write nothing; exit 1 if a card is out of date"
+    )
+    p.set_defaults(handler=cards)
+
+
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_bench,
     _add_render,
@@ -622,6 +832,7 @@ SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_evaluate,
     _add_claim,
     _add_report,
+    _add_cards,
     _add_benchmark,
     _add_sweep,
     _add_bridge,
@@ -631,8 +842,11 @@ SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
 def build_parser() -> argparse.ArgumentParser:
     from ctr_oct_env import __version__
 
-    parser = argparse.ArgumentParser(
-        prog="ctr-oct", description="OCT-guided concentric tube robot simulator and toolkit."
+    parser = Parser(
+        prog="ctr-oct",
+        description="OCT-guided concentric tube robot simulator and toolkit. The first command "
+        "that steps an env compiles the simulator's kernels (a minute or a few, once: numba "
+        "caches them); `ctr-oct COMMAND --help` says what each command takes.",
     )
     parser.add_argument("--version", action="version", version=f"ctr-oct-env {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)

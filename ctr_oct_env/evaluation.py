@@ -30,6 +30,14 @@ RAISED = "error"  # an episode whose env or policy raised (reported, counted as 
 
 
 class Policy(Protocol):
+    """What the harness runs: any object with stable-baselines3's ``predict``.
+
+    ``predict`` gets the env's observation and ``episode_start`` (true on an episode's first
+    step) and returns ``(action, state)``. Optional: ``batch_invariant = True`` lets
+    :func:`run_batched` call it once for all its envs, ``status(i)`` reports the
+    ``probe_steps`` a record counts apart (the servo's probing moves).
+    """
+
     def predict(
         self,
         observation: Any,
@@ -340,6 +348,74 @@ def batched_env(env_id: str, episodes: int, **kwargs: Any) -> Any:
     n = max(1, min(BATCH_ENVS, episodes))
     return gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
                         autoreset_mode=AutoresetMode.DISABLED, **kwargs)  # fmt: skip
+
+
+COMPILE_NOTICE = (
+    "first run: compiling the simulator's kernels (a minute or a few; numba caches them for "
+    "later runs)"
+)
+
+
+def kernels_cached(episodes: int) -> bool:
+    """Whether numba's cache holds, for this machine and this source, the batched stages that
+    :func:`batched_env` of ``episodes`` calls (the first run compiles them, the next load them).
+
+    False when unsure (numba's cache layout is its own): the caller then says it may compile.
+    """
+    from ctr_oct_env import batch
+
+    parallel = max(1, min(BATCH_ENVS, episodes)) >= batch.PARALLEL_FROM
+    kernels = (batch._physics, batch._images) if parallel else (
+        batch._physics_serial, batch._images_serial)  # fmt: skip
+    try:
+        return all(_kernel_cached(k) for k in kernels)
+    except Exception:  # an internal of numba changed: assume nothing is cached
+        return False
+
+
+def _kernel_cached(kernel: Any) -> bool:
+    if kernel.signatures:  # compiled (or loaded) in this process already
+        return True
+    magic = kernel.targetctx.codegen().magic_tuple()  # this machine's target
+    return any(key[1] == magic for key in kernel._cache._cache_file._load_index())
+
+
+def compile_notice(episodes: int, say: Callable[[str], None] | None = None) -> bool:
+    """Say :data:`COMPILE_NOTICE` (on stderr by default) when the kernels a batched run of
+    ``episodes`` needs are not cached yet; True if it was said. Call it before the first env
+    is made: making, resetting and stepping envs compiles."""
+    if kernels_cached(episodes):
+        return False
+    if say is None:
+        import sys
+
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+    else:
+        say(COMPILE_NOTICE)
+    return True
+
+
+WARM_UP_SEED = 0  # seeds of the throwaway env (any: it shares nothing with a measured env)
+
+
+def warm_up(env_id: str, episodes: int, **kwargs: Any) -> None:
+    """One reset and one step of a throwaway :func:`batched_env` like the run's (``episodes``
+    and ``kwargs`` as there), so that compiling or loading numba's kernels happens before any
+    timed step. The measured envs, their seeds and RNGs are not touched: the records of a run
+    are the same with or without it, only its ms per step lose the compile time. A warm-up that
+    raises (a randomized draw with no start in view, say) is given up: the kernels then compile
+    in the run, which reports its own episodes' errors."""
+    venv = batched_env(env_id, episodes, **kwargs)
+    try:
+        env = venv.unwrapped
+        n = env.num_envs
+        env.reset(seed=WARM_UP_SEED)
+        env.step_some(np.zeros((n, *env.single_action_space.shape), dtype=np.float32),
+                      np.ones(n, dtype=bool), vector_info=False)  # fmt: skip
+    except Exception:  # not a measured episode: nothing of the run depends on it
+        pass
+    finally:
+        venv.close()
 
 
 def aggregate(outcomes: Sequence[Outcome]) -> dict[str, Any]:

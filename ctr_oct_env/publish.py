@@ -8,9 +8,14 @@ Every figure a reader sees in ``README.md`` and ``docs/`` sits in a *result bloc
 
 ``docs/results/NAME.md`` is written by a measuring command (``ctr-oct evaluate --publish``,
 ``ctr-oct bench imaging --publish``, ...) through :func:`write_result`, which ends the fragment
-with a provenance line (the command, the commit, the machine, the date). ``ctr-oct report``
+with a provenance line (the command, the commit, the machine, the date, and the behavioural
+fingerprint of every id's simulator, :mod:`ctr_oct_env.fingerprint`). ``ctr-oct report``
 copies the fragments into the blocks (:func:`refresh`); a test checks the blocks equal the files,
 so a published figure can only change by re-running the command that measures it.
+``ctr-oct report --check`` (:func:`stale`) lists the fragments whose fingerprints are not the
+current simulator's, so a behaviour change cannot hide behind figures measured before it; a
+fragment written before fingerprints existed says so in its provenance line
+(:func:`mark_unfingerprinted`).
 """
 
 from __future__ import annotations
@@ -54,13 +59,15 @@ def commit(cwd: Path | None = None) -> str:
     """The short commit of the checkout at ``cwd``, ``+changes`` if tracked files differ.
 
     Changes to the outputs of the publishing commands themselves (``docs/results/``, the
-    shipped models' ``meta.json`` claims) do not count.
+    shipped models' ``meta.json`` claims and the model cards ``ctr-oct cards`` writes from
+    them) do not count.
     """
     here = Path(cwd or Path.cwd())
     sha = _git("rev-parse", "--short", "HEAD", cwd=here)
     if not sha:
         return "no git checkout"
-    outputs = (f":(exclude){RESULTS_DIR.as_posix()}", ":(exclude,glob)**/models/*/meta.json")
+    outputs = (f":(exclude){RESULTS_DIR.as_posix()}", ":(exclude,glob)**/models/*/meta.json",
+               ":(exclude,glob)**/models/*/README.md")  # fmt: skip
     dirty = _git("status", "--porcelain", "--untracked-files=no", "--", ".", *outputs, cwd=here)
     return f"{sha}+changes" if dirty else sha
 
@@ -81,25 +88,83 @@ def machine() -> str:
     )
 
 
-def provenance(command: str, cwd: Path | None = None) -> str:
-    """The line that ends every fragment: what wrote it, from which commit, where and when."""
+SIMULATOR = "; simulator "  # the provenance line's fingerprints: "; simulator ID HASH, ID HASH"
+UNFINGERPRINTED = ("; simulator not fingerprinted (written before fingerprints were recorded: "
+                   "not checked against the current ids, re-run its command)")  # fmt: skip
+_FINGERPRINT = re.compile(r"(CTROCT[\w-]+) ([0-9a-f]{12})")
+
+
+def provenance(command: str, cwd: Path | None = None,
+               fingerprints: dict[str, str] | None = None) -> str:
+    """The line that ends every fragment: what wrote it, from which commit, where and when, and
+    on which simulator (``fingerprints``: id → fingerprint)."""
     today = _dt.datetime.now(_dt.timezone.utc).date().isoformat()
-    return (
-        f"<sub>Written by `{command}` at commit {commit(cwd)} on {machine()}, {today}.</sub>\n"
-    )
+    sim = SIMULATOR + ", ".join(f"{k} {v}" for k, v in fingerprints.items()) if fingerprints else ""
+    return (f"<sub>Written by `{command}` at commit {commit(cwd)} on {machine()}, {today}"
+            f"{sim}.</sub>\n")  # fmt: skip
 
 
 def write_result(
-    name: str, body: str, command: str, folder: str | Path = RESULTS_DIR
-) -> Path:
-    """Write ``folder/name.md``: ``body`` (Markdown) followed by the provenance line."""
+    name: str, body: str, command: str, folder: str | Path = RESULTS_DIR,
+    env_ids: tuple[str, ...] | None = None,
+) -> Path:  # fmt: skip
+    """Write ``folder/name.md``: ``body`` (Markdown) followed by the provenance line, with the
+    fingerprints of ``env_ids`` (None: every id, the conservative choice: a change of any id's
+    behaviour then marks the fragment stale)."""
+    from ctr_oct_env.fingerprint import fingerprints
+
     if not re.fullmatch(_NAME, name):
         raise ValueError(f"result name {name!r}: use lower-case letters, digits and '_'")
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.md"
-    path.write_text(body.rstrip("\n") + "\n\n" + provenance(command))
+    line = provenance(command, fingerprints=fingerprints(env_ids))
+    path.write_text(body.rstrip("\n") + "\n\n" + line)
     return path
+
+
+def measured_on(path: str | Path) -> dict[str, str] | None:
+    """The fingerprints a fragment's provenance line records; None if it has none."""
+    last = Path(path).read_text().rstrip("\n").splitlines()[-1]
+    if SIMULATOR not in last:
+        return None
+    return dict(_FINGERPRINT.findall(last.split(SIMULATOR, 1)[1]))
+
+
+def stale(folder: str | Path = RESULTS_DIR) -> dict[str, str]:
+    """Fragment name → why it is stale: its fingerprints differ from the current simulator's,
+    or it has none and does not say so (see :func:`mark_unfingerprinted`)."""
+    from ctr_oct_env.fingerprint import fingerprints
+
+    current = None
+    out = {}
+    for path in sorted(Path(folder).glob("*.md")):
+        recorded = measured_on(path)
+        if recorded is None:
+            if UNFINGERPRINTED not in path.read_text():
+                out[path.stem] = "no simulator fingerprint in its provenance line"
+            continue
+        current = current or fingerprints()
+        moved = [k for k, v in recorded.items() if current.get(k) != v]
+        if moved:
+            out[path.stem] = "measured on another simulator: " + ", ".join(
+                f"{k} {recorded[k]} (now {current.get(k, 'not an id')})" for k in moved)
+    return out
+
+
+def mark_unfingerprinted(folder: str | Path = RESULTS_DIR) -> list[Path]:
+    """Say in the provenance line of every fragment without fingerprints that it has none."""
+    marked = []
+    for path in sorted(Path(folder).glob("*.md")):
+        text = path.read_text()
+        if measured_on(path) is not None or UNFINGERPRINTED in text:
+            continue
+        body, last = text.rstrip("\n").rsplit("\n", 1)
+        if not last.endswith(".</sub>"):
+            raise ValueError(f"{path}: its last line is not a provenance line: {last!r}")
+        path.write_text(f"{body}\n{last[: -len('.</sub>')]}{UNFINGERPRINTED}.</sub>\n")
+        marked.append(path)
+    return marked
 
 
 def blocks(text: str) -> Iterator[Block]:

@@ -111,3 +111,15 @@ def test_claim_check_only_rerecords_the_check_and_keeps_the_figures(tmp_path, ca
     assert "--force" in capsys.readouterr().err
     assert cli.main(["claim", str(folder), "--check-only", "--from-run", str(tmp_path)]) == 2
     assert "--check-only" in capsys.readouterr().err
+
+
+def test_a_claim_rewrites_the_model_card(tmp_path) -> None:
+    from ctr_oct_env.agents.export import write_meta
+    from ctr_oct_env.agents.model_card import CARD, card
+
+    folder = tmp_path / "sac"
+    shutil.copytree(MODELS_DIR / FOLDERS["sac"], folder)
+    claim = claimed("sac")
+    write_meta(folder, "claimed", lambda _: {**claim, "success_rate": 0.5})
+    assert (folder / CARD).read_text() == card(folder)
+    assert "| success, nominal simulator | 50 % |" in (folder / CARD).read_text()

@@ -35,9 +35,33 @@ def test_every_result_file_is_shown_and_says_where_it_comes_from() -> None:
         assert last.startswith("<sub>Written by `ctr-oct ") and " at commit " in last, file.name
 
 
+def test_no_result_file_was_measured_on_another_simulator() -> None:
+    """``ctr-oct report --check``: every fragment's fingerprints are the current simulator's
+    (or it says it was written before fingerprints were recorded)."""
+    assert publish.stale(RESULTS) == {}
+
+
+def test_a_behaviour_change_makes_the_fragments_measured_before_it_stale(
+    tmp_path: Path, monkeypatch
+) -> None:
+    from ctr_oct_env import fingerprint
+
+    ids = ("CTROCT-Coords-v0",)
+    path = publish.write_result("demo", "| a |", "ctr-oct demo", folder=tmp_path, env_ids=ids)
+    assert publish.measured_on(path) == fingerprint.fingerprints(ids)
+    (tmp_path / "old.md").write_text("| b |\n\n<sub>Written by `ctr-oct old` at commit x.</sub>\n")
+    assert set(publish.stale(tmp_path)) == {"old"}  # no fingerprint, and it does not say so
+    assert publish.mark_unfingerprinted(tmp_path) == [tmp_path / "old.md"]
+    assert publish.UNFINGERPRINTED in (tmp_path / "old.md").read_text()
+    assert publish.stale(tmp_path) == {}
+    monkeypatch.setattr(fingerprint, "_cached", lambda env_id: "0123456789ab")
+    assert "CTROCT-Coords-v0" in publish.stale(tmp_path)["demo"]
+
+
 def test_refresh_rewrites_a_stale_block(tmp_path: Path) -> None:
     results = tmp_path / "results"
-    publish.write_result("demo", "| a |\n|---|\n| 1 |", "ctr-oct demo", folder=results)
+    publish.write_result("demo", "| a |\n|---|\n| 1 |", "ctr-oct demo", folder=results,
+                         env_ids=("CTROCT-Coords-v0",))  # fmt: skip
     doc = tmp_path / "README.md"
     doc.write_text("intro\n<!-- result: demo -->\nstale\n<!-- /result -->\nend\n")
     assert publish.refresh([doc], results) == [doc]

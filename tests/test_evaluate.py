@@ -197,6 +197,7 @@ def test_bad_evaluation_input_gives_one_clear_line(argv, message, capsys, tmp_pa
     ]
     assert cli.main(["evaluate", *argv, "--out", str(tmp_path / "r"), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
+    err = [line for line in err if line != evaluation.COMPILE_NOTICE]  # a cold cache says so
     assert len(err) == 1 and err[0].startswith("ctr-oct evaluate: error: ")
     assert message in err[0]
 

@@ -37,6 +37,7 @@ from ctr_oct_env.bridge import (
     SimBenchConfig,
 )
 from ctr_oct_env.envs import EnvConfig
+from ctr_oct_env.seeds import HELD_OUT_SEED
 from ctr_oct_env.tasks import Errors, PositioningTask
 
 POLICIES = ("servo", "ppo")
@@ -51,7 +52,7 @@ CONDITIONS: dict[str, FaultConfig] = {  # name → the fault layer on every node
     ),
 }
 EPISODES, QUICK_EPISODES = 50, 3
-FIRST_SEED = 1_000_000  # the held-out seeds of ctr-oct evaluate
+FIRST_SEED = HELD_OUT_SEED  # the held-out seeds of ctr-oct evaluate
 DROPPED = ("tips_stale", "tips_reordered", "tips_duplicate")  # measurements not acted on
 WAITS = ("holds", "resends")  # zero commands while silent, CMD resends for lost ACKs
 
@@ -72,34 +73,57 @@ def run_on_bench(
     log_path: Path | None = None,
     progress: bool = True,
 ) -> BridgeEpisode:
-    """One episode with a progress bar and a CSV row per iteration in ``log_path``."""
+    """One episode with a progress bar and a CSV row per iteration in ``log_path``.
+
+    The CSV is written from the first iteration on: an episode that never got a measurement
+    (no bench answered, say) writes none and leaves an earlier file at ``log_path`` as it was.
+    """
     from tqdm import tqdm
 
-    names = [f.name for f in fields(IterationRecord)]
     bar = tqdm(total=controller.settings.max_iterations, desc=f"episode {episode}",
                unit="it", disable=not progress)  # fmt: skip
-    out = None
-    if log_path is not None:
-        log_path.parent.mkdir(parents=True, exist_ok=True)
-        out = log_path.open("w", newline="")
-        writer = csv.DictWriter(out, fieldnames=names)
-        writer.writeheader()
+    log = _IterationLog(log_path)
 
     def on_record(rec: IterationRecord) -> None:
         bar.n = rec.iteration
         bar.set_postfix_str(f"error {rec.tracked_error_um:.1f} µm, score {rec.score:.2f}, "
                             f"holds {rec.holds}, resends {rec.resends}")  # fmt: skip
-        if out is not None:
-            writer.writerow(asdict(rec))
-            out.flush()
+        log.write(rec)
 
     controller.on_record = on_record
     try:
-        return controller.run_episode(episode, target_px)
+        ep = controller.run_episode(episode, target_px)
+        for rec in ep.records[log.rows :]:  # recorded but not reported (the episode failed)
+            log.write(rec)
+        return ep
     finally:
         bar.close()
-        if out is not None:
-            out.close()
+        log.close()
+
+
+class _IterationLog:
+    """CSV rows of :class:`IterationRecord`, the file created (or replaced) at the first row."""
+
+    def __init__(self, path: Path | None) -> None:
+        self.path, self.rows = path, 0
+        self._file: Any = None
+        self._writer: csv.DictWriter | None = None
+
+    def write(self, rec: IterationRecord) -> None:
+        if self.path is None:
+            return
+        if self._writer is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = self.path.open("w", newline="")
+            self._writer = csv.DictWriter(self._file, [f.name for f in fields(IterationRecord)])
+            self._writer.writeheader()
+        self._writer.writerow(asdict(rec))
+        self._file.flush()
+        self.rows += 1
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
 
 
 def _say(line: str) -> None:

@@ -8,8 +8,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-HELD_OUT_SEED = 1_000_000  # the evaluation's held-out seeds start here (agents/evaluate.py)
-
 
 def run_episode(env: gym.Env, seed: int, act: Callable[[np.ndarray, bool], np.ndarray],
                 on_step: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:

@@ -4,6 +4,7 @@ episodes, nominal and randomized, with bench time to target (agents/evaluate3d.p
 from __future__ import annotations
 
 from ctr_oct_env.agents.evaluate3d import HEADER, evaluate3d, table
+from ctr_oct_env.seeds import HELD_OUT_SEED
 
 
 def measure(quick: bool = False) -> dict[str, object]:
@@ -22,8 +23,8 @@ def publish(fig: dict) -> dict[str, str]:
 
     head = (f"{fig['episodes']} held-out episodes of the 3-D task per policy and condition, "
             "each policy on the id it observes (`CTROCT3D-Coords-v0`, the pixel agent "
-            "`CTROCT3D-Image-v0`; seeds from 1000000, the same starts and targets for every "
-            "policy), "
+            f"`CTROCT3D-Image-v0`; seeds from {HELD_OUT_SEED}, the same starts and targets for "
+            "every policy), "
             "ξ = the default tolerance. Success: reached on the tracked error and the true "
             "3-D error within ξ. Bench time: stage motion and C-scan acquisitions on the "
             "instrument. Brackets: 95 % bootstrap intervals.\n\n")

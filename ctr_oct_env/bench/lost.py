@@ -31,6 +31,7 @@ import ctr_oct_env  # noqa: F401  (registers the env ids)
 from ctr_oct_env.baselines import VisualServoPolicy
 from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.kinematics import KinematicsError
+from ctr_oct_env.seeds import HELD_OUT_SEED
 from ctr_oct_env.simulator import Measurement, Simulator
 from ctr_oct_env.tracking import TrackerConfig
 
@@ -38,7 +39,7 @@ __all__ = ["PROTOCOLS", "Frame", "describe", "episode", "measure", "publish", "s
 
 PROTOCOLS = ("servo", "random", "stress")
 CONFIGS = ("nominal", "randomized")
-SEED0 = 1_000_000
+SEED0 = HELD_OUT_SEED
 CORRECT_PX = 2.0
 WRONG_PX = 5.0
 STRESS_STEPS = 150

@@ -19,7 +19,8 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
-from ctr_oct_env.bench.episodes3d import HELD_OUT_SEED, run_episode
+from ctr_oct_env.bench.episodes3d import run_episode
+from ctr_oct_env.seeds import HELD_OUT_SEED
 from ctr_oct_env.stats import estimate
 
 ROWS = ((0.1, 30.0), (0.3, 30.0), (0.6, 30.0), (0.3, 100.0), (0.3, 10.0))

@@ -15,7 +15,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
-from ctr_oct_env.bench.episodes3d import HELD_OUT_SEED, run_episode
+from ctr_oct_env.bench.episodes3d import run_episode
+from ctr_oct_env.seeds import HELD_OUT_SEED
 
 SETTINGS = ((3, 50e-6), (5, 40e-6), (3, 70e-6))  # (n_slices, slice_spacing_m); first: default
 WRONG_UM = 50.0

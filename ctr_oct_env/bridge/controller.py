@@ -53,7 +53,7 @@ from ctr_oct_env.bridge.protocol import (
     Stop,
     Tip,
 )
-from ctr_oct_env.bridge.transport import DEFAULT_HOST, Address, Endpoint, bench_time_us
+from ctr_oct_env.bridge.transport import DEFAULT_HOST, Address, Endpoint, bench_time_us, udp_url
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.envs import EnvConfig, coords_observation, goal_observation, image_observation
 from ctr_oct_env.envs.base import joint_target
@@ -214,6 +214,10 @@ class _Run:
         """START both nodes; None once both run (the start pose known), else the end reason."""
         body = Start(tuple(self.target), images=self.frames is not None)
         if not self.handshake(body, State.RUNNING, self.s.start_timeout_ms):
+            silent = [f"the {r.name.lower()} node at {udp_url(self.ctl.nodes[r])}"
+                      for r in self.not_in(State.RUNNING)]  # fmt: skip
+            self.error = (f"no answer to START from {' and '.join(silent)} within "
+                          f"{1e-3 * self.s.start_timeout_ms:g} s")  # fmt: skip
             return "bench_unavailable"
         robot = self.status[Role.ROBOT]
         self.q_ref, self.t_ref = robot.q_commanded, robot.t_settled_us

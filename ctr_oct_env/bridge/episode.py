@@ -75,4 +75,4 @@ class BridgeEpisode:
     counts: dict[str, int]  # this episode's: measurements used and dropped, holds, resends
     wall_s: float
     stopped: bool  # both nodes confirmed the STOP
-    error: str | None = None  # what a policy_error raised
+    error: str | None = None  # what a policy_error raised, the nodes a bench_unavailable missed

@@ -50,7 +50,8 @@ def joint_target(config: EnvConfig, command: np.ndarray, action: Any) -> np.ndar
     a = np.asarray(action, dtype=np.float64).reshape(-1)
     if a.shape != (2,) or not np.all(np.isfinite(a)):
         raise ValueError(
-            f"action must be 2 finite numbers (Δα3, Δρ) in [-1, 1], got {np.asarray(action)!r}"
+            f"action must be 2 finite numbers (Δα3, Δρ), each scaled from [-1, 1] (values "
+            f"outside are clipped to it), got {np.asarray(action)!r}"
         )
     delta = np.clip(a, -1.0, 1.0) * (config.max_delta_alpha3_rad, config.max_delta_rho_m)
     return config.sim.robot.q_from_task(*(command + delta))

@@ -156,8 +156,9 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         k = self.sim.joints.k
         if a.shape != (k,) or not np.all(np.isfinite(a)):
             raise ValueError(
-                f"action must be {k} finite numbers (Δ{', Δ'.join(self.sim.joints.inputs)}) in "
-                f"[-1, 1], got {np.asarray(action)!r}"
+                f"action must be {k} finite numbers (Δ{', Δ'.join(self.sim.joints.inputs)}), "
+                f"each scaled from [-1, 1] (values outside are clipped to it), got "
+                f"{np.asarray(action)!r}"
             )
         return self._command + np.clip(a, -1.0, 1.0) * self.scale
 
