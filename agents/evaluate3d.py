@@ -101,16 +101,41 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
-def evaluate3d(policies: list[str] | None = None, episodes: int = 100) -> dict[str, Any]:
-    """Every policy × condition on the same seeds; records and summaries."""
+def check_policies(names: list[str], env_id: str = ENV_ID) -> None:
+    """Refuse, naming what is allowed, a policy that reads no 3-D id's observations, or (for an
+    ``env_id`` other than the default protocol's, where each policy runs on the id it observes)
+    one that does not read ``env_id``'s."""
+    from ctr_oct_env.registration import ENV3D_IDS
+
+    if env_id not in ENV3D_IDS:
+        raise ValueError(f"{env_id} is not a 3-D id; the 3-D ids: {', '.join(ENV3D_IDS)}")
+    for name in names:
+        observed = env_id_of(name)
+        if observed not in ENV3D_IDS:
+            raise ValueError(
+                f"policy {name!r} observes {observed}, a 2-D id; the 3-D evaluation runs "
+                f"{', '.join(available())} or a model folder of a 3-D id"
+            )
+        if env_id != ENV_ID and observed != env_id:
+            raise ValueError(f"policy {name!r} observes {observed}, not {env_id}: give "
+                             f"--policies that observe {env_id}")  # fmt: skip
+
+
+def evaluate3d(policies: list[str] | None = None, episodes: int = 100,
+               conditions: tuple[str, ...] = CONDITIONS, env_id: str = ENV_ID) -> dict[str, Any]:
+    """Every policy × condition on the same seeds; records and summaries (each policy on the id
+    it observes; :func:`check_policies` refuses the rest first)."""
     names = policies or available()
+    check_policies(names, env_id)
+    for condition in conditions:
+        env_config(condition)  # an unknown condition fails before any episode
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
-    results: dict[str, dict[str, list]] = {c: {} for c in CONDITIONS}
-    for condition in CONDITIONS:
+    results: dict[str, dict[str, list]] = {c: {} for c in conditions}
+    for condition in conditions:
         for name in names:
             env = gym.make(env_id_of(name), config=env_config(condition))
             results[condition][name] = run_policy(name, env, seeds)
-    summary = {c: {n: summarize(r) for n, r in results[c].items()} for c in CONDITIONS}
+    summary = {c: {n: summarize(r) for n, r in results[c].items()} for c in conditions}
     return {"policies": names, "episodes": episodes, "results": results, "summary": summary}
 
 

@@ -292,14 +292,16 @@ def _evaluate3d(args: argparse.Namespace) -> int:
     from ctr_oct_env.evaluation import markdown_table
 
     unset = {"seeds": None, "task": None, "config": None, "tolerance_um": None, "publish": None,
-             "nominal_only": False, "per_sample": False}  # fmt: skip
+             "per_sample": False}  # fmt: skip
     given = [f"--{k.replace('_', '-')}" for k, v in unset.items() if getattr(args, k) != v]
     if given:
-        raise ValueError(f"the 3-D evaluation takes --policies and --episodes only (got "
-                         f"{' '.join(given)}); publish with `ctr-oct bench eval3d --publish`")
+        raise ValueError(f"the 3-D evaluation takes --policies, --episodes and --nominal-only "
+                         f"only (got {' '.join(given)}); publish with "
+                         "`ctr-oct bench eval3d --publish`")  # fmt: skip
     if args.episodes < 1:
         raise ValueError("--episodes must be at least 1")
-    result = evaluate3d(args.policies, args.episodes)
+    conditions = ("nominal",) if args.nominal_only else ("nominal", "randomized")
+    result = evaluate3d(args.policies, args.episodes, conditions, args.env)
     for condition, summary in result["summary"].items():
         print(f"{condition}:\n\n{markdown_table(HEADER, table(summary))}")
     return 0

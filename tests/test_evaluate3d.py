@@ -52,3 +52,30 @@ def test_ctr_oct_evaluate_runs_the_3d_protocol_and_refuses_2d_options(capsys) ->
     assert cli.main([*argv, "--publish"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--publish" in err[0] and "ctr-oct bench eval3d" in err[0]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--env", "CTROCT3D-Coords-v0", "--policies", "servo"],
+         "policy 'servo' observes CTROCT-Coords-v0, a 2-D id; the 3-D evaluation runs servo3d"),
+        (["--env", "CTROCT3D-Goal-v0"],
+         "policy 'servo3d' observes CTROCT3D-Coords-v0, not CTROCT3D-Goal-v0"),
+        (["--env", "CTROCT3D-Coords-v0", "--seeds", "3"], "takes --policies, --episodes and"),
+    ],
+)  # fmt: skip
+def test_the_3d_evaluation_refuses_what_it_cannot_run_in_one_line(argv, message, capsys) -> None:
+    from ctr_oct_env import cli
+
+    assert cli.main(["evaluate", *argv, "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_the_3d_evaluation_takes_nominal_only(capsys) -> None:
+    from ctr_oct_env import cli
+
+    argv = ["evaluate", "--env", ev.ENV_ID, "--policies", "servo3d-fast", "--episodes", "1"]
+    assert cli.main([*argv, "--nominal-only"]) == 0
+    out = capsys.readouterr().out
+    assert "nominal:" in out and "randomized:" not in out
