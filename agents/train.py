@@ -96,8 +96,14 @@ def algo_kwargs(cfg: TrainConfig) -> dict[str, Any]:
     return kw
 
 
-def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, kind: str):
+def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, kind: str,
+             training: bool = True):  # fmt: skip
     """``n_envs`` monitored envs seeded ``seed, seed + 1, ...`` as an SB3 ``VecEnv``.
+
+    ``training=False`` leaves out a reward wrapper that uses the simulator's truth
+    (``USES_TRUTH``): the env the EvalCallback selects the best model on rewards what a bench
+    could (docs/agents.md, "Ground truth in training"); in the native chain an identity wrapper
+    keeps its level.
 
     ``kind``: "native" (the id's batched vector env through :class:`NativeVecEnv`), "subproc"
     (one process per env) or "dummy" (in process, one after the other); all three give the same
@@ -108,7 +114,15 @@ def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, 
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-    from ctr_oct_env.agents.wrappers import VECTOR_FORMS, wrapper_class, wrapper_path
+    from ctr_oct_env.agents.wrappers import (
+        USES_TRUTH,
+        VECTOR_FORMS,
+        vec_plain,
+        wrapper_class,
+        wrapper_path,
+    )
+
+    plain = not training and wrapper_path(cfg.wrapper) in USES_TRUTH
 
     if kind in ("native", "single"):
         import gymnasium as gym
@@ -129,6 +143,8 @@ def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, 
         venv = VecMonitor(venv, filename, info_keywords=("is_success",))
         if cfg.wrapper is None:
             return venv
+        if plain:
+            return vec_plain(venv)
         vector_form = VECTOR_FORMS.get(wrapper_path(cfg.wrapper))
         if vector_form is None:
             raise ValueError(
@@ -144,9 +160,19 @@ def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, 
         env_kwargs=cfg.env_kwargs,
         monitor_dir=monitor_dir,
         vec_env_cls=vec_cls,
-        wrapper_class=wrapper_class(cfg.wrapper),
+        wrapper_class=None if plain else wrapper_class(cfg.wrapper),
         monitor_kwargs={"info_keywords": ("is_success",)},
     )
+
+
+def selection_env(cfg: TrainConfig) -> Any:
+    """The EvalCallback's env, on which the best model is selected: one plain env (no
+    truth-using reward wrapper) seeded ``EVAL_CALLBACK_SEED_OFFSET + seed``, in process and in a
+    chain of the training env's depth so that its VecNormalize statistics sync (a native vector
+    env of one steps slower and gives the same episodes)."""
+    kind = "single" if cfg.vec_env == "native" else "dummy"
+    env = make_vec(cfg, 1, EVAL_CALLBACK_SEED_OFFSET + cfg.seed, None, kind, training=False)
+    return _vecnormalize(cfg, env, training=False, stats=None)
 
 
 def eval_every(cfg: TrainConfig, rollout: int | None = None) -> int:
@@ -331,11 +357,7 @@ def train(
     venv = make_vec(cfg, cfg.n_envs, cfg.seed, str(out / "monitor"), cfg.vec_env)
     stats = checkpoint_sibling(resume_path, "vecnormalize") if resume_path else None
     venv = _vecnormalize(cfg, venv, training=True, stats=stats)
-    # the eval env is one env in process, wrapped as the training env is so that its VecNormalize
-    # statistics sync: a native vector env of one steps slower and gives the same episodes
-    eval_kind = "single" if cfg.vec_env == "native" else "dummy"
-    eval_env = make_vec(cfg, 1, EVAL_CALLBACK_SEED_OFFSET + cfg.seed, None, eval_kind)
-    eval_env = _vecnormalize(cfg, eval_env, training=False, stats=None)
+    eval_env = selection_env(cfg)
     tb = str(out / "tb") if util.find_spec("tensorboard") is not None else None
     try:
         if resume_path is not None:

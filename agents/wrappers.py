@@ -1,11 +1,12 @@
 """Training-only wrappers (the policy's observations are unchanged; rewards may use ground truth).
 
 :class:`TrueSuccessBonus` withholds the env's success bonus when the episode ends "reached" on the
-*tracked* error but the *true* error is outside ξ (``info["is_success"]`` is false): the critic
-then learns what the evaluation counts, a privileged training signal in the spirit of asymmetric
-actor-critic (Pinto et al., RSS 2018). The actor still sees only the tracker's observation, and
-evaluation runs on the unwrapped env. :class:`BenchTimeCost` charges a 3-D step its bench
-time, the second cost the 3-D evaluation reports.
+*tracked* error but the *true* error is outside ξ (``info["is_success"]`` is false): a reward
+shaped with the simulator's truth, in training only (:data:`USES_TRUTH`; every use of the truth
+in training is listed in docs/agents.md, "Ground truth in training"). The policy still sees only
+the tracker's observation; evaluation and model selection run on the plain env.
+:class:`BenchTimeCost` charges a 3-D step its bench time, the second cost the 3-D evaluation
+reports (the bench's own stage motion and acquisition time, not the truth).
 
 A config names it the way rl-zoo3 does, in the env's block:
 ``env_wrapper: ctr_oct_env.agents.wrappers.TrueSuccessBonus`` (``ctr-oct train`` and
@@ -55,20 +56,23 @@ class BenchTimeCost(gym.Wrapper):
 def vec_true_success_bonus(venv: Any) -> Any:
     """:class:`TrueSuccessBonus` on an SB3 ``VecEnv`` (the native vector env's adapter)."""
     bonus = venv.get_attr("config")[0].task.success_bonus
-    return _vec_reward_wrapper(venv, lambda info: -withheld_bonus(info, bonus))
+    return _vec_reward_wrapper(venv, lambda info: -withheld_bonus(info, bonus), "TrueSuccessBonus")
 
 
 def vec_bench_time_cost(venv: Any) -> Any:
     """:class:`BenchTimeCost` on an SB3 ``VecEnv`` (the native vector env's adapter)."""
     cost = BenchTimeCost.cost_per_s
-    return _vec_reward_wrapper(venv, lambda info: -cost * float(info["bench_s"]))
+    return _vec_reward_wrapper(venv, lambda info: -cost * float(info["bench_s"]), "BenchTimeCost")
 
 
-def _vec_reward_wrapper(venv: Any, change: Any) -> Any:
-    """``venv`` with ``change(info)`` added to each env's reward (the info of the step it ends)."""
+def _vec_reward_wrapper(venv: Any, change: Any, name: str) -> Any:
+    """``venv`` with ``change(info)`` added to each env's reward (the info of the step it ends);
+    ``name``: the wrapper it is the vector form of (its ``reward_change``)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
     class VecRewardChange(VecEnvWrapper):
+        reward_change = name
+
         def reset(self) -> Any:
             return self.venv.reset()
 
@@ -81,7 +85,16 @@ def _vec_reward_wrapper(venv: Any, change: Any) -> Any:
     return VecRewardChange(venv)
 
 
+def vec_plain(venv: Any) -> Any:
+    """The env's own rewards, standing where a truth-using wrapper's vector form stands in a
+    training env's chain (SB3 syncs VecNormalize statistics level by level)."""
+    return _vec_reward_wrapper(venv, lambda info: 0.0, "plain")
+
+
 WRAPPERS: dict[str, str] = {"true_success": f"{__name__}.TrueSuccessBonus"}
+# Wrappers whose reward reads the simulator's truth: training only, never on the env a model is
+# evaluated or selected on (BenchTimeCost reads the bench's own motion and acquisition time).
+USES_TRUTH: frozenset[str] = frozenset({f"{__name__}.TrueSuccessBonus"})
 VECTOR_FORMS: dict[str, Any] = {  # a wrapper's form for the native vector env's SB3 adapter
     f"{__name__}.TrueSuccessBonus": vec_true_success_bonus,
     f"{__name__}.BenchTimeCost": vec_bench_time_cost,

@@ -180,3 +180,43 @@ def test_td3_and_her_train_on_the_native_vector_env(algo, tmp_path):
     meta = json.loads((out / "meta.json").read_text())
     assert meta["vec_env"] == "native" and meta["timesteps"] >= 256
     assert (out / "model.zip").is_file()
+
+
+@pytest.mark.parametrize("vec_env", ["native", "dummy"])
+def test_the_best_model_is_selected_on_the_plain_env(vec_env, tmp_path):
+    """A config's truth-using reward wrapper (TrueSuccessBonus) wraps the training envs only:
+    the EvalCallback's env rewards as the plain env does, and its VecNormalize statistics
+    still sync from the training env."""
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    from ctr_oct_env.agents.config import EVAL_CALLBACK_SEED_OFFSET
+    from ctr_oct_env.agents.train import _vecnormalize, make_vec, selection_env
+
+    cfg = tiny("ppo", "CTROCT-Coords-v0", vec_env=vec_env)
+    assert cfg.wrapper is not None  # the shipped PPO config trains with TrueSuccessBonus
+    train_env = _vecnormalize(cfg, make_vec(cfg, 2, 0, None, vec_env), training=True, stats=None)
+    eval_env = selection_env(cfg)
+    sync_envs_normalization(train_env, eval_env)
+    plain = gym.make(cfg.env_id, **cfg.env_kwargs)
+    plain.reset(seed=EVAL_CALLBACK_SEED_OFFSET + cfg.seed)
+    eval_env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = rng.uniform(-1, 1, (1, 2)).astype(np.float32)
+        eval_env.step(a)
+        _, r_plain, terminated, truncated, _ = plain.step(a[0])
+        assert eval_env.get_original_reward()[0] == pytest.approx(r_plain, abs=1e-6)
+        if terminated or truncated:
+            break
+    chain, names = eval_env, []
+    while hasattr(chain, "venv"):
+        names.append(getattr(chain, "reward_change", type(chain).__name__))
+        chain = chain.venv
+    inner = chain.envs[0] if hasattr(chain, "envs") else None
+    while inner is not None and hasattr(inner, "env"):
+        names.append(type(inner).__name__)
+        inner = inner.env
+    assert "TrueSuccessBonus" not in names
+    assert ("plain" in names) == (vec_env == "native")  # it keeps the training chain's depth
+    train_env.close()
+    eval_env.close()
