@@ -144,6 +144,26 @@ _shifted_serial = njit(cache=True)(_shifted_py)
 PARALLEL_FROM = 4  # envs
 
 
+# The typed lists of the batch's arrays are built and updated through these compiled helpers:
+# cached on disk per array type, they load in a new process where typed.List's own methods
+# would compile again for every array type (seconds per process).
+@njit(cache=True)
+def _list_of(first):  # pragma: no cover - numba
+    out = typed.List()
+    out.append(first)
+    return out
+
+
+@njit(cache=True)
+def _push(items, value):  # pragma: no cover - numba
+    items.append(value)
+
+
+@njit(cache=True)
+def _put(items, i, value):  # pragma: no cover - numba
+    items[i] = value
+
+
 @dataclass
 class BatchStages:
     """The stages and kinematics of one batched iteration; row i is env i."""
@@ -205,7 +225,7 @@ class BatchSimulator:
         self._check(sim)
         self.sims[i] = sim
         for name, value in self._arrays(sim).items():
-            self._lists[name][i] = value
+            _put(self._lists[name], i, value)
             self._py[name][i] = value
         self._set_scalars(i, sim)
 
@@ -214,7 +234,7 @@ class BatchSimulator:
         ep = self.sims[i].episode
         assert ep is not None
         for name, value in _episode_arrays(ep).items():
-            self._lists[name][i] = value
+            _put(self._lists[name], i, value)
             self._py[name][i] = value
         self._scalars["wall_intensity"][i] = ep.wall_intensity
 
@@ -222,7 +242,10 @@ class BatchSimulator:
         self._check(sim)
         self.sims.append(sim)
         for name, value in self._arrays(sim).items():
-            self._lists.setdefault(name, typed.List()).append(value)
+            if name in self._lists:
+                _push(self._lists[name], value)
+            else:
+                self._lists[name] = _list_of(value)
             self._py.setdefault(name, []).append(value)
         self._set_scalars(len(self.sims) - 1, sim)
 
