@@ -25,7 +25,6 @@ from tqdm import tqdm
 
 import ctr_oct_env
 from ctr_oct_env import evaluation, publish
-from ctr_oct_env.agents.config import HELD_OUT_SEED
 from ctr_oct_env.agents.loading import (
     DEFAULT_POLICIES,
     PolicySpec,
@@ -36,6 +35,7 @@ from ctr_oct_env.agents.loading import (
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import Outcome
 from ctr_oct_env.oct import SAMPLE_PRESETS
+from ctr_oct_env.seeds import split_seeds
 
 BASELINES: tuple[str, ...] = ("servo", "servo-tuned")  # the paper's servo and the tuned one
 DEFAULT_EPISODES = 100
@@ -113,8 +113,13 @@ def evaluate(
     progress: bool = True,
     tolerance_um: float | None = None,
     say: Callable[[str], None] | None = None,
+    split: str = "test",
 ) -> tuple[str, dict[str, Any]]:
     """Run the comparison, write the report folder; return (Markdown tables, results).
+
+    ``split``: the seed range of the episodes (``ctr_oct_env.seeds``): "test" (the held-out
+    seeds of the published tables), "validation" (for decisions) or "tuning"; ``seeds``
+    replaces it.
 
     ``tolerance_um`` (µm) replaces the config's success radius ξ (``task.tolerance_um``).
     ``say`` (the command line: a line on stderr) gets the lines for the user before the
@@ -132,7 +137,7 @@ def evaluate(
         env_config(config, cond)
     if episodes < 1 and not seeds:
         raise ValueError("--episodes must be at least 1")
-    seed_list = list(seeds) if seeds else list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
+    seed_list = list(seeds) if seeds else split_seeds(split, episodes)
     names = list(dict.fromkeys(policies))
     specs = [resolve_policy(p) for p in names]
     for name, spec in zip(names, specs, strict=True):

@@ -292,7 +292,7 @@ def _evaluate3d(args: argparse.Namespace) -> int:
     from ctr_oct_env.evaluation import markdown_table
 
     unset = {"seeds": None, "task": None, "config": None, "tolerance_um": None, "publish": None,
-             "per_sample": False}  # fmt: skip
+             "per_sample": False, "split": "test"}  # fmt: skip
     given = [f"--{k.replace('_', '-')}" for k, v in unset.items() if getattr(args, k) != v]
     if given:
         raise ValueError(f"the 3-D evaluation takes --policies, --episodes and --nominal-only "
@@ -319,6 +319,9 @@ def _evaluate(args: argparse.Namespace) -> int:
         sample_conditions,
     )
 
+    if args.split != "test" and (args.seeds or args.publish):
+        raise ValueError(f"--split {args.split} takes neither --seeds nor --publish (published "
+                         "figures are measured on the test split)")  # fmt: skip
     conditions = ("nominal",) if args.nominal_only else ("nominal", "randomized")
     if args.per_sample:
         if args.nominal_only or args.tolerance_um is not None:
@@ -336,6 +339,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         tolerance_um=args.tolerance_um,
         say=lambda line: print(line, file=sys.stderr, flush=True),
+        split=args.split,
     )
     print(md)
     print(legend(result["meta"]))
@@ -408,7 +412,13 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         type=int,
         nargs="+",
         default=None,
-        help="explicit episode seeds (default: 1000000, 1000001, ...)",
+        help="explicit episode seeds (default: the --split's; test: 1000000, 1000001, ...)",
+    )
+    p.add_argument(
+        "--split",
+        choices=("test", "validation", "tuning"),
+        default="test",
+        help="the episodes' seed range (ctr_oct_env.seeds): decide on validation, publish test",
     )
     p.add_argument("--task", default=None, choices=("x", "y", "xy"), help="default: the config's")
     p.add_argument("--config", default=None, help="env preset or YAML (default: the built-in)")

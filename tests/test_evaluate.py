@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import zipfile
 
@@ -236,3 +237,20 @@ def test_a_short_claim_or_one_over_a_shipped_model_needs_force(capsys, tmp_path)
     assert cli.main(["claim", str(tmp_path / "mine"), "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert "--episodes 1 is fewer than the protocol's 100" in err and "--force" in err
+
+
+def test_the_seed_splits_are_disjoint_and_validation_is_not_publishable(capsys, tmp_path):
+    from ctr_oct_env import seeds
+
+    starts = sorted(seeds.SPLITS.values())
+    assert all(b - a >= 500_000 for a, b in itertools.pairwise(starts))  # room for episodes
+    assert seeds.EVAL_CALLBACK_SEED_OFFSET * 2 <= seeds.TUNING_SEED  # training + selection below
+    assert seeds.split_seeds("validation", 2) == [2_000_000, 2_000_001]
+    with pytest.raises(ValueError, match="unknown seed split 'holdout'; choose from tuning"):
+        seeds.split_seeds("holdout", 1)
+    _, result = ev.evaluate(policies=["servo"], episodes=2, out=tmp_path / "v", plots=False,
+                            progress=False, split="validation", conditions=("nominal",))
+    assert result["meta"]["seeds"] == [2_000_000, 2_000_001]
+    argv = ["evaluate", "--split", "validation", "--publish", "--out", str(tmp_path / "p")]
+    assert cli.main(argv) == 2
+    assert "measured on the test split" in capsys.readouterr().err
