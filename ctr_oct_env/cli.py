@@ -98,7 +98,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
 
 
 def _render(args: argparse.Namespace) -> int:
-    from ctr_oct_env.baselines.showcase import servo_frames
+    from ctr_oct_env.baselines.showcase import servo_frames, with_legend
     from ctr_oct_env.oct.render import write_gif, write_png
 
     out = Path(args.out)
@@ -111,7 +111,7 @@ def _render(args: argparse.Namespace) -> int:
         return 0
     bscan, frames = servo_frames(seed=args.seed, steps=args.steps)
     write_png(out / "bscan.png", bscan)
-    write_png(out / "episode_end.png", frames[-1])
+    write_png(out / "episode_end.png", with_legend(frames[-1]))  # the marks' legend under it
     write_gif(out / "tip.gif", frames, fps=args.fps)
     # the same start under the imager before issue 11 (configs/imaging_legacy.yaml), left of it
     import numpy as np
@@ -836,6 +836,58 @@ def _add_cards(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=cards)
 
 
+def _add_dataset(sub: argparse._SubParsersAction) -> None:
+    bc_epochs = 20
+
+    def dataset(args: argparse.Namespace) -> int:
+        from ctr_oct_env.agents import bc
+        from ctr_oct_env.agents import dataset as ds
+
+        if args.bc is None and args.bc_epochs != bc_epochs:
+            raise ValueError("--bc-epochs needs --bc FOLDER")
+        recorded = ds.record(args.policy, args.episodes, args.out, env_id=args.env,
+                             dataset_id=args.dataset_id, max_episode_steps=args.max_episode_steps,
+                             say=lambda line: print(line, file=sys.stderr, flush=True))  # fmt: skip
+        meta = ds.metadata(recorded)
+        print(f"dataset {meta['dataset_id']} written to {args.out}: {meta['total_episodes']} "
+              f"episodes of {meta['policy']} on {meta['env_id']}, success rate "
+              f"{meta['success_rate']:.2f} (MINARI_DATASETS_PATH={args.out} loads it)")  # fmt: skip
+        if args.bc is not None:
+            folder = bc.train(recorded, epochs=args.bc_epochs).save(args.bc)
+            print(f"behaviour-cloning policy written to {folder} (ctr_oct_env.agents.bc.BCPolicy)")
+        return 0
+
+    p = sub.add_parser(
+        "dataset",
+        help="record a policy's episodes as a Minari dataset (imitation, offline RL)",
+        description=_takes(
+            "Record episodes of a policy (a servo variant, a shipped agent or a model folder) on "
+            "the validation seeds as a local Minari dataset, with the policy, env id, seeds and "
+            "success rate in its metadata; optionally train a behaviour-cloning policy on it. "
+            'Needs the "data" extra (pip install -e ".[data]"). Loading a model file unpickles '
+            "it (runs code): trusted files only.",
+            "about as long as evaluating the policy on as many episodes (a minute or a few "
+            "more on the first run, the kernels compile), and seconds for --bc",
+        ),
+    )
+    p.add_argument("--policy", required=True, help="servo, servo-tuned, ..., ppo, sac, pixel or "
+                   "a model folder / zip")  # fmt: skip
+    p.add_argument("--env", default=None,
+                   help="env id to record on (default: the one the policy observes)")  # fmt: skip
+    p.add_argument("--episodes", type=int, default=100,
+                   help="episodes, on validation seeds 2000000, 2000001, ...")  # fmt: skip
+    p.add_argument("--out", default="datasets", help="datasets folder (MINARI_DATASETS_PATH)")
+    p.add_argument("--dataset-id", default=None,
+                   help="Minari id (default: ctroct/<env>/<policy>-v0)")  # fmt: skip
+    p.add_argument("--max-episode-steps", type=int, default=None,
+                   help="time limit per episode (default: the env's)")  # fmt: skip
+    p.add_argument("--bc", default=None, metavar="FOLDER",
+                   help="train a behaviour-cloning policy on it, save it here")  # fmt: skip
+    p.add_argument("--bc-epochs", type=int, default=bc_epochs,
+                   help="training passes over the dataset for --bc")  # fmt: skip
+    p.set_defaults(handler=dataset)
+
+
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_bench,
     _add_render,
@@ -848,6 +900,7 @@ SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_benchmark,
     _add_sweep,
     _add_bridge,
+    _add_dataset,
 ]
 
 

@@ -57,19 +57,47 @@ def joint_target(config: EnvConfig, command: np.ndarray, action: Any) -> np.ndar
     return config.sim.robot.q_from_task(*(command + delta))
 
 
+# The marks of every ``render()`` (RGB), defined once: the rendered frames and the published
+# figure's legend (ctr_oct_env.baselines.showcase) both draw with these
+TRAIL_RGB = (255, 200, 0)  # the tracked tip's path (orange)
+TARGET_RGB = (0, 255, 0)  # the target (green cross)
+TIP_RGB = (255, 255, 0)  # the last tracked tip (yellow circle)
+LOST_RGB = (255, 0, 0)  # the last tracked tip when the tracker has lost it (red circle)
+TARGET_MARKER_PX = 17  # the target cross's size
+TIP_RADIUS_PX = 6  # the tip circle's radius
+
+
+def draw_trail(rgb: np.ndarray, points: np.ndarray) -> None:
+    """The tracked path through ``points`` (N, ≥ 2) image px, in place."""
+    pts = np.round(np.asarray(points)[:, :2]).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(rgb, [pts], False, TRAIL_RGB, 1, cv2.LINE_AA)
+
+
+def draw_target(rgb: np.ndarray, point: np.ndarray) -> None:
+    """The target's green cross at ``point`` (image px), in place."""
+    tx, ty = np.round(np.asarray(point)[:2]).astype(int)
+    cv2.drawMarker(rgb, (int(tx), int(ty)), TARGET_RGB, cv2.MARKER_CROSS, TARGET_MARKER_PX, 1,
+                   cv2.LINE_AA)
+
+
+def draw_tip(rgb: np.ndarray, point: np.ndarray, lost: bool) -> None:
+    """The tracked tip's circle at ``point`` (image px), red when lost, in place."""
+    px, py = np.round(np.asarray(point)[:2]).astype(int)
+    cv2.circle(rgb, (int(px), int(py)), TIP_RADIUS_PX, LOST_RGB if lost else TIP_RGB, 1,
+               cv2.LINE_AA)
+
+
 def draw_marks(frame: np.ndarray, trail: deque[np.ndarray], target_px: np.ndarray,
                lost: bool) -> np.ndarray:
-    """RGB of a grey B-scan with the tracked trail, the target (green cross) and the last
-    tracked tip (red circle when lost); points are image px, only their (x, y) is drawn."""
+    """RGB of a grey B-scan with the tracked trail (orange), the target (green cross) and the
+    last tracked tip (yellow circle, red when lost); points are image px, only their (x, y) is
+    drawn. The colours are :data:`TRAIL_RGB`, :data:`TARGET_RGB`, :data:`TIP_RGB` and
+    :data:`LOST_RGB`."""
     rgb = cv2.cvtColor(frame, cv2.COLOR_GRAY2RGB)
     if len(trail) > 1:
-        pts = np.round(np.array(trail)[:, :2]).astype(np.int32).reshape(-1, 1, 2)
-        cv2.polylines(rgb, [pts], False, (255, 200, 0), 1, cv2.LINE_AA)
-    tx, ty = np.round(target_px[:2]).astype(int)
-    cv2.drawMarker(rgb, (tx, ty), (0, 255, 0), cv2.MARKER_CROSS, 17, 1, cv2.LINE_AA)
-    px, py = np.round(trail[-1][:2]).astype(int)
-    color = (255, 0, 0) if lost else (255, 255, 0)
-    cv2.circle(rgb, (px, py), 6, color, 1, cv2.LINE_AA)
+        draw_trail(rgb, np.array(trail))
+    draw_target(rgb, target_px)
+    draw_tip(rgb, trail[-1], lost)
     return rgb
 
 
