@@ -67,9 +67,7 @@ class DeviceConstants:
     def from_env(cls, env: Any) -> DeviceConstants:
         cfg = env.unwrapped.config if hasattr(env, "unwrapped") else env.get_attr("config")[0]
         h, w = cfg.sim.imaging.shape
-        return cls(
-            w, h, cfg.sim.imaging.pixel_size_um, (cfg.max_delta_alpha3_rad, cfg.max_delta_rho_m)
-        )
+        return cls(w, h, cfg.sim.imaging.pixel_size_um, cfg.step)
 
 
 @dataclass

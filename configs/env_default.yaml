@@ -19,8 +19,9 @@ sim:
   sample: cucumber            # cucumber | kiwi | grape
   sample_pool_size: 32        # episodes draw one of 32 seeded samples (0: a fresh one each)
   tip_depth_fraction: 0.35    # default probe: the home tip at 35 % of the depth
-max_delta_alpha3_rad: 0.05    # Δα3 for |action| = 1, rad
-max_delta_rho_m: 1.0e-4       # Δρ for |action| = 1, m
+joints:
+  inputs: [alpha3, rho23]     # the paper's actuated inputs: α3 and ρ2 = ρ3
+  step: [0.05, 1.0e-4]        # Δα3 rad and Δρ m for |action| = 1
 crop_size_px: 64              # CTROCT-Image-v0 view size
 trail_length: 30
 randomization:

@@ -3,8 +3,14 @@
 A joint set names its actuated *inputs*: single joints (``"alpha1"`` ... ``"rho3"``) or the
 paper's coupled translation ``"rho23"`` (ρ2 = ρ3 moved together, Baran et al. Sec. IV). Every
 joint not in the set stays at home. :class:`JointSet` maps an input vector u (k,) (rad, m) to
-the joints q (6,) and back, and :func:`tip_jacobian` estimates the 3 × k tip Jacobian in the
-B-scan frame by central differences of the kinematics (µm per rad, µm per m).
+the joints q (6,) and back, owns the action scaling (:meth:`JointSet.command`: an action in
+[-1, 1]^k times the per-input increment ``scale``, added to the last command), and
+:func:`tip_jacobian` estimates the 3 × k tip Jacobian in the B-scan frame by central differences
+of the kinematics (µm per rad, µm per m).
+
+The paper's 2-D task is the set :data:`PAPER_INPUTS` = (α3, ρ2 = ρ3) with fixed increments
+(``step``, rad and m); the 3-D task's sets are scaled from the home Jacobian instead (every input
+moves the tip the same distance at |a| = 1, see ``ctr_oct_env.envs.base3d.action_scale``).
 
 The conditioning of a set (:func:`conditioning`) is computed on the *column-normalised*
 Jacobian: each column divided by its norm, so the figure does not depend on the units or the
@@ -20,12 +26,13 @@ from itertools import combinations
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from ctr_oct_env.config import StrictModel
 
 __all__ = [
     "INPUTS",
+    "PAPER_INPUTS",
     "InputName",
     "JointSet",
     "JointSetConfig",
@@ -36,13 +43,20 @@ __all__ = [
 
 InputName = Literal["alpha1", "rho1", "alpha2", "rho2", "alpha3", "rho3", "rho23"]
 INPUTS: tuple[InputName, ...] = ("alpha1", "rho1", "alpha2", "rho2", "alpha3", "rho3", "rho23")
-# Which entries of q = [α1, ρ1, α2, ρ2, α3, ρ3] each input moves (with weight 1).
+PAPER_INPUTS: tuple[InputName, ...] = ("alpha3", "rho23")  # Baran et al. Sec. IV: α3, ρ2 = ρ3
+# Which entries of q = [α1, ρ1, α2, ρ2, α3, ρ3] each input moves (with weight 1); an input is
+# read back (JointSet.u) from the last of them (ρ23: ρ3, the innermost stage).
 _COLUMNS: dict[str, tuple[int, ...]] = {
     "alpha1": (0,), "rho1": (1,), "alpha2": (2,), "rho2": (3,), "alpha3": (4,), "rho3": (5,),
     "rho23": (3, 5),
 }  # fmt: skip
 # Central-difference steps: small against the field, large against the solver tolerance.
 FD_STEP = {"rad": 1e-3, "m": 10e-6}
+# Largest action increment an input may be given (a step beyond them outruns the tracker's search
+# window by far; they were the 2-D config's bounds before the joint set owned the scaling).
+MAX_STEP = {"rad": 0.5, "m": 2e-3}
+_SYMBOLS = {"alpha1": "α1", "rho1": "ρ1", "alpha2": "α2", "rho2": "ρ2", "alpha3": "α3",
+            "rho3": "ρ3", "rho23": "ρ"}  # fmt: skip
 
 
 def is_rotary(name: str) -> bool:
@@ -51,12 +65,20 @@ def is_rotary(name: str) -> bool:
 
 
 class JointSetConfig(StrictModel):
-    """The actuated inputs of a 3-D task (see the module doc); the default is chosen by
-    ``ctr-oct bench jointsets`` (docs/3d.md): the best-conditioned set over the workspace."""
+    """The actuated inputs of a task (see the module doc) and, optionally, their action scaling.
+
+    The default inputs are the 3-D task's, chosen by ``ctr-oct bench jointsets`` (docs/3d.md):
+    the best-conditioned set over the workspace. ``step`` gives each input's increment at
+    |a| = 1 (rad or m); None leaves the scaling to the env (the 3-D ids scale from the home
+    Jacobian, ``max_step_um``).
+    """
 
     inputs: tuple[InputName, ...] = Field(
         ("alpha1", "rho2", "rho3"), min_length=1, max_length=6,
         description="actuated inputs, each moving its joints from home (rad or m)",
+    )
+    step: tuple[float, ...] | None = Field(
+        None, description="increment of each input at |a| = 1 (rad or m); None: set by the env"
     )
 
     @field_validator("inputs")
@@ -73,13 +95,36 @@ class JointSetConfig(StrictModel):
             used += cols
         return v
 
+    @model_validator(mode="after")
+    def _steps(self) -> JointSetConfig:
+        if self.step is None:
+            return self
+        if len(self.step) != len(self.inputs):
+            raise ValueError(
+                f"step has {len(self.step)} values for the {len(self.inputs)} inputs "
+                f"{list(self.inputs)}; give one increment per input"
+            )
+        for name, value in zip(self.inputs, self.step, strict=True):
+            unit = "rad" if is_rotary(name) else "m"
+            if not 0.0 < value <= MAX_STEP[unit]:
+                raise ValueError(
+                    f"step of {name} is {value} {unit}; allowed: 0 < step <= "
+                    f"{MAX_STEP[unit]} {unit}"
+                )
+        return self
+
 
 class JointSet:
-    """u (k,) ↔ q (6,) for one :class:`JointSetConfig` around a home q (rad, m)."""
+    """u (k,) ↔ q (6,) for one :class:`JointSetConfig` around a home q (rad, m), and the action
+    scaling: ``scale`` (k,) is each input's increment at |a| = 1 (rad or m), from the argument,
+    else the config's ``step`` (None: :meth:`command` is not available)."""
 
-    def __init__(self, config: JointSetConfig | None = None, q_home: np.ndarray | None = None):
+    def __init__(self, config: JointSetConfig | None = None, q_home: np.ndarray | None = None,
+                 scale: np.ndarray | None = None):
         self.config = config or JointSetConfig()
         self.inputs = self.config.inputs
+        step = scale if scale is not None else self.config.step
+        self.scale = None if step is None else np.asarray(step, dtype=np.float64)
         self.q_home = np.zeros(6) if q_home is None else np.asarray(q_home, dtype=np.float64)
         if self.q_home.shape != (6,):
             raise ValueError(f"q_home must have shape (6,) (three tubes), got {self.q_home.shape}")
@@ -92,14 +137,40 @@ class JointSet:
     def k(self) -> int:
         return len(self.inputs)
 
+    @property
+    def symbols(self) -> tuple[str, ...]:
+        """The inputs as the docs write them: α1 ... ρ3, ρ for ρ2 = ρ3."""
+        return tuple(_SYMBOLS[n] for n in self.inputs)
+
+    def scaled(self, scale: np.ndarray) -> JointSet:
+        """The same set with the action scaling ``scale`` (k,) (rad or m)."""
+        return JointSet(self.config, self.q_home, scale)
+
+    def command(self, u_last: np.ndarray, action: object) -> np.ndarray:
+        """Commanded inputs (k,): ``u_last + clip(action, -1, 1) · scale`` (rad, m).
+
+        Raises ValueError for anything but k finite numbers; out-of-Box actions are clipped
+        (the documented Gymnasium convention).
+        """
+        if self.scale is None:
+            raise RuntimeError("this JointSet has no action scaling (config.step or scale)")
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (self.k,) or not np.all(np.isfinite(a)):
+            raise ValueError(
+                f"action must be {self.k} finite numbers (Δ{', Δ'.join(self.symbols)}), each "
+                f"scaled from [-1, 1] (values outside are clipped to it), got "
+                f"{np.asarray(action)!r}"
+            )
+        return u_last + np.clip(a, -1.0, 1.0) * self.scale
+
     def q(self, u: np.ndarray) -> np.ndarray:
         """Joints (6,) of inputs u (k,) (rad, m); joints outside the set at home."""
         return self.q_home + self.matrix @ np.asarray(u, dtype=np.float64)
 
     def u(self, q: np.ndarray) -> np.ndarray:
-        """Inputs (k,) of joints q (6,): the first joint each input moves, minus home."""
+        """Inputs (k,) of joints q (6,): the last joint each input moves, minus home."""
         arr = np.asarray(q, dtype=np.float64) - self.q_home
-        return np.array([arr[_COLUMNS[n][0]] for n in self.inputs])
+        return np.array([arr[_COLUMNS[n][-1]] for n in self.inputs])
 
     def fd_steps(self) -> np.ndarray:
         """Central-difference step of each input (rad or m)."""

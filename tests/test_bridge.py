@@ -449,7 +449,7 @@ def test_reaching_the_target_ends_with_the_tasks_rule() -> None:
 @pytest.mark.parametrize("direction", [1.0, -1.0])
 def test_commands_never_leave_the_joint_or_velocity_limits(direction: float) -> None:
     cfg = EnvConfig.from_any({
-        "max_delta_rho_m": 2e-3, "max_delta_alpha3_rad": 0.5,
+        "joints": {"step": [0.5, 2e-3]},
         "sim": {"actuators": {"max_linear_step_m": 3e-4, "max_rotary_step_rad": 0.02}},
     })  # fmt: skip
     robot = cfg.sim.robot

@@ -89,8 +89,8 @@ def _inputs() -> dict[str, bool]:
     travel = np.linspace(-half, half, 5501)
     return {
         "30 µm": cfg.task.tolerance_um == 30.0,  # ξ, the default success radius
-        "0.05 rad": cfg.max_delta_alpha3_rad == 0.05,  # action scaling
-        "100 µm": cfg.max_delta_rho_m == 100e-6,
+        "0.05 rad": cfg.joints.step[0] == 0.05,  # action scaling
+        "100 µm": cfg.joints.step[1] == 100e-6,
         "500 ×": sim.imaging.width_px == 500,  # the paper's B-scan size and field
         "350 px": sim.imaging.height_px == 350,
         "3.0 mm": sim.imaging.width_m == 3.0e-3,

@@ -203,7 +203,7 @@ def test_leaving_the_field_ends_out_of_field() -> None:
     # big steps and a tracker that searches the whole image and never gives up: the true tip
     # leaves the image before the track is lost
     tracker = {"lost_score": -0.999, "search_margin_px": (500, 350)}
-    cfg = {"max_delta_rho_m": 2e-3, "sim": {"tracker": tracker}}
+    cfg = {"joints": {"step": [0.05, 2e-3]}, "sim": {"tracker": tracker}}
     env = make("CTROCT-Coords-v0", config=cfg)
     env.reset(seed=0)
     for _ in range(200):
@@ -228,7 +228,9 @@ def test_actions_nan_raise_and_out_of_box_clip() -> None:
     ("config", "field"),
     [
         ({"task": {"tolerance_um": -1}}, "tolerance_um"),
-        ({"max_delta_rho_m": 0}, "max_delta_rho_m"),
+        ({"joints": {"step": [0.05, 0.0]}}, "step of rho23 is 0.0 m"),
+        ({"joints": {"step": [0.05]}}, "step has 1 values"),
+        ({"joints": {"inputs": ["alpha1", "rho2"]}}, "the 2-D ids actuate"),
         ({"bogus": 1}, "bogus"),
         ({"sim": {"kinematics": "spline"}}, "kinematics"),
     ],

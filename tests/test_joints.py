@@ -7,7 +7,13 @@ import pytest
 
 from ctr_oct_env.bench import jointsets
 from ctr_oct_env.config import ConfigError
-from ctr_oct_env.joints import JointSet, JointSetConfig, candidate_sets, conditioning
+from ctr_oct_env.joints import (
+    PAPER_INPUTS,
+    JointSet,
+    JointSetConfig,
+    candidate_sets,
+    conditioning,
+)
 from ctr_oct_env.simulator import SimConfig, Simulator
 
 
@@ -50,3 +56,26 @@ def test_default_set_is_well_conditioned_and_reaches_the_volume() -> None:
     assert default["reach_um"] >= jointsets.VOLUME_HALF_M * 1e6
     rotations = jointsets._one_set(sim, ("alpha1", "alpha2", "alpha3"), 4, rng)
     assert rotations["kappa_home"] > 1e6
+
+
+def test_the_old_step_keys_are_read_as_the_joint_sets_for_one_version() -> None:
+    from ctr_oct_env.envs import EnvConfig
+
+    with pytest.warns(DeprecationWarning, match="joints.step"):
+        old = EnvConfig(max_delta_alpha3_rad=0.1, max_delta_rho_m=2e-4)
+    assert old.joints.step == (0.1, 2e-4) and old == EnvConfig(joints={"step": [0.1, 2e-4]})
+    with pytest.warns(DeprecationWarning), pytest.raises(ConfigError, match="not both"):
+        EnvConfig(max_delta_rho_m=2e-4, joints={"step": [0.1, 2e-4]})
+
+
+def test_command_scales_clips_and_refuses_bad_actions() -> None:
+    joints = JointSet(JointSetConfig(inputs=PAPER_INPUTS, step=(0.05, 1e-4)))
+    np.testing.assert_array_equal(joints.command(np.array([0.1, 1e-3]), [0.5, -3.0]),
+                                  [0.1 + 0.025, 1e-3 - 1e-4])  # fmt: skip
+    np.testing.assert_array_equal(joints.q([0.2, 3e-4]), [0, 0, 0, 3e-4, 0.2, 3e-4])
+    np.testing.assert_array_equal(joints.u(joints.q([0.2, 3e-4])), [0.2, 3e-4])
+    for bad in ([0.0], [0.0, np.nan], [[0.0, 1.0, 2.0]]):
+        with pytest.raises(ValueError, match=r"2 finite numbers \(Δα3, Δρ\)"):
+            joints.command(np.zeros(2), bad)
+    with pytest.raises(RuntimeError, match="no action scaling"):
+        JointSet().command(np.zeros(3), [0.0, 0.0, 0.0])

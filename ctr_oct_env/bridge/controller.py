@@ -56,7 +56,7 @@ from ctr_oct_env.bridge.protocol import (
 from ctr_oct_env.bridge.transport import DEFAULT_HOST, Address, Endpoint, bench_time_us, udp_url
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.envs import EnvConfig, coords_observation, goal_observation, image_observation
-from ctr_oct_env.envs.base import joint_target
+from ctr_oct_env.envs.base import joint_target, paper_joints  # noqa: F401 (re-exported)
 from ctr_oct_env.registration import MAX_EPISODE_STEPS
 from ctr_oct_env.tasks import PositioningTask, is_failure
 
@@ -102,6 +102,7 @@ class Controller:
         self.config = config
         self.settings = settings or ControllerConfig()
         self.task = PositioningTask(config.task, config.sim.imaging)
+        self.joints = paper_joints(config)
         self.max_step = step_limits(config.sim.actuators, config.sim.robot.n_tubes)
         self.nodes = {Role.ROBOT: robot, Role.IMAGING: imaging}
         self.endpoint = Endpoint(host, 0, faults)
@@ -275,8 +276,7 @@ class _Run:
             action, _ = ctl.policy.predict(
                 self.observation(m, err_um), episode_start=np.array([first]), deterministic=True
             )
-            command = ctl.config.sim.robot.task_from_q(self.q_ref)
-            q_target = joint_target(ctl.config, command, action)
+            q_target = ctl.joints.q(ctl.joints.command(ctl.joints.u(self.q_ref), action))
         except Exception as err:  # the policy's fault, reported: the stages stay where they are
             self.error = f"{type(err).__name__}: {err}"
             return "policy_error"
@@ -285,7 +285,7 @@ class _Run:
             raise RuntimeError(f"refused to send a command outside the limits: {q_cmd.tolist()}")
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
         rec.action_alpha3, rec.action_rho = float(a[0]), float(a[1])
-        rec.alpha3_rad, rec.rho_m = (float(v) for v in ctl.config.sim.robot.task_from_q(q_cmd))
+        rec.alpha3_rad, rec.rho_m = (float(v) for v in ctl.joints.u(q_cmd))
         rec.limited = bool(np.any(limited))
         self.counts["commands_limited"] += int(rec.limited)
         self.moves += 1

@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.envs.config import EnvConfig
+from ctr_oct_env.joints import JointSet
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.randomization import randomized_sim_config
 from ctr_oct_env.simulator import Measurement, Simulator
@@ -42,19 +43,18 @@ class _Last:
     observation: Any
 
 
+def paper_joints(config: EnvConfig) -> JointSet:
+    """The actuated inputs (α3, ρ2 = ρ3) of ``config`` with its action scaling ``joints.step``."""
+    return JointSet(config.joints, config.sim.robot.q_home)
+
+
 def joint_target(config: EnvConfig, command: np.ndarray, action: Any) -> np.ndarray:
-    """The action scaling of every id (and of the bench bridge): (Δα3, Δρ) = clip(a, −1, 1) ·
-    (``max_delta_alpha3_rad``, ``max_delta_rho_m``), added to the last commanded (α3, ρ)
-    (rad, m); returns the joint targets [α1, ρ1, ...]. Raises ValueError for anything but two
-    finite numbers; out-of-Box actions are clipped (the documented Gymnasium convention)."""
-    a = np.asarray(action, dtype=np.float64).reshape(-1)
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise ValueError(
-            f"action must be 2 finite numbers (Δα3, Δρ), each scaled from [-1, 1] (values "
-            f"outside are clipped to it), got {np.asarray(action)!r}"
-        )
-    delta = np.clip(a, -1.0, 1.0) * (config.max_delta_alpha3_rad, config.max_delta_rho_m)
-    return config.sim.robot.q_from_task(*(command + delta))
+    """The action scaling of every 2-D id and of the bench bridge
+    (:meth:`~ctr_oct_env.joints.JointSet.command`): (Δα3, Δρ) = clip(a, −1, 1) · ``joints.step``,
+    added to the last commanded (α3, ρ) (rad, m); returns the joint targets [α1, ρ1, ...].
+    Raises ValueError for anything but two finite numbers."""
+    joints = paper_joints(config)
+    return joints.q(joints.command(command, action))
 
 
 # The marks of every ``render()`` (RGB), defined once: the rendered frames and the published
@@ -210,9 +210,10 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         self.render_mode = render_mode
         self.sim = Simulator(cfg.sim)
         self.task = PositioningTask(cfg.task, cfg.sim.imaging)
+        self.joints = paper_joints(cfg)
         self.height_px, self.width_px = cfg.sim.imaging.shape
         self.pixel_size_um = cfg.sim.imaging.pixel_size_um
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.joints.k,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
         self._trail: deque[np.ndarray] = deque(maxlen=max(cfg.trail_length, 1))
         self._latency = MeasurementDelay(cfg.latency_frames)
@@ -238,7 +239,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         super().reset(seed=seed)
         q_start, self.target_px = self._draw_episode()
         self._render_seed = int(self.np_random.integers(2**62))
-        self._command = self.sim.robot.task_from_q(q_start)
+        self._command = self.joints.u(q_start)
         self._trail.clear()
         self.steps = 0
         m = self._latency.reset(
@@ -263,7 +264,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         return with_redraws(draw, cfg.randomization.enabled)
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        q_target = self._joint_target(action)  # action → (Δα3, Δρ) → commanded joints
+        q_target = self._joint_target(action)  # action → Δ inputs → commanded joints
         try:  # actuators → kinematics → scene → B-scan → tracker
             m = self.sim.move(q_target, self.np_random, full_frame=self.needs_full_frame)
         except KinematicsError as err:
@@ -271,7 +272,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         return self._measured(m)
 
     def _advance(self, m: Measurement) -> Measurement:
-        self._command = self.sim.robot.task_from_q(m.q_commanded)
+        self._command = self.joints.u(m.q_commanded)
         self.steps += 1
         return self._latency(m)  # the image and track the controller has: latency_frames old
 
@@ -287,8 +288,8 @@ class CTROCTEnv(MeasuredStep, gym.Env):
 
     # -- pieces of a step --
     def _joint_target(self, action: np.ndarray) -> np.ndarray:
-        """Commanded joints after adding the scaled action to the last command."""
-        return joint_target(self.config, self._command, action)
+        """Commanded joints (6,) rad, m: the inputs moved by the scaled action."""
+        return self.joints.q(self.joints.command(self._command, action))
 
     def _remember(self, m: Measurement, errors: Errors, obs: Any) -> None:
         self._last = _Last(m, errors, obs)

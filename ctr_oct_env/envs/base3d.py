@@ -78,7 +78,8 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         self.sim = Simulator3D(cfg.sim)
         self.task = PositioningTask3D(cfg.task, cfg.sim.sim.imaging)
         self.height_px, self.width_px = cfg.sim.sim.imaging.shape
-        self.scale = action_scale(self.sim, self.task, cfg.max_step_um)
+        self.joints = self.sim.joints.scaled(action_scale(self.sim, self.task, cfg.max_step_um))
+        self.scale = self.joints.scale
         self._half = self.task.input_ranges(self.sim)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.sim.joints.k,),
                                            dtype=np.float32)
@@ -101,7 +102,7 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         super().reset(seed=seed)
         episode, q_start, self.target = self._draw_episode()
         self._render_seed = int(self.np_random.integers(2**62))
-        self._command = self.sim.joints.u(q_start)
+        self._command = self.joints.u(q_start)
         self._trail.clear()
         self.steps = 0
         self.bench_s = 0.0
@@ -148,22 +149,10 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
     # -- pieces --
     def _joint_target(self, action: np.ndarray) -> np.ndarray:
         """Commanded joints (6,) rad, m: the actuated inputs moved by the scaled action."""
-        return self.sim.joints.q(self._input_target(action))
-
-    def _input_target(self, action: np.ndarray) -> np.ndarray:
-        """Commanded inputs (k,) after adding the scaled action to the last command."""
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        k = self.sim.joints.k
-        if a.shape != (k,) or not np.all(np.isfinite(a)):
-            raise ValueError(
-                f"action must be {k} finite numbers (Δ{', Δ'.join(self.sim.joints.inputs)}), "
-                f"each scaled from [-1, 1] (values outside are clipped to it), got "
-                f"{np.asarray(action)!r}"
-            )
-        return self._command + np.clip(a, -1.0, 1.0) * self.scale
+        return self.joints.q(self.joints.command(self._command, action))
 
     def _advance(self, m: Measurement3D) -> Measurement3D:
-        self._command = self.sim.joints.u(m.q_commanded)
+        self._command = self.joints.u(m.q_commanded)
         self.steps += 1
         self.bench_s += m.bench_s
         return m

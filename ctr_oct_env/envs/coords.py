@@ -85,8 +85,9 @@ class CoordsEnv(CTROCTEnv):
     the paper: one command, one B-scan, one NCC tracking update.
 
     ## Action Space
-    ``Box(-1, 1, (2,), float32)``: (Δα3, Δρ) as fractions of ``max_delta_alpha3_rad`` (0.05 rad)
-    and ``max_delta_rho_m`` (100 µm). Out-of-Box actions are clipped; NaN/inf raise ValueError.
+    ``Box(-1, 1, (2,), float32)``: (Δα3, Δρ) as fractions of ``joints.step`` (0.05 rad, 100 µm),
+    added to the last command (:meth:`ctr_oct_env.joints.JointSet.command`). Out-of-Box actions
+    are clipped; NaN/inf raise ValueError.
     The OWIS stage model (microsteps, drive error, backlash, hysteresis, scatter, limits) sits
     between the command and the tubes.
 
