@@ -335,10 +335,12 @@ class BatchSimulator:
         clock = self.tick("tracking", clock)
         measurements: list[Measurement | None] = [None] * n
         for i, (image, track) in zip(good, tracks, strict=True):
-            act = self.sims[i].actuators
+            sim = self.sims[i]
+            act = sim.actuators
             measurements[i] = Measurement(act.q_actual, act.q_commanded,
                                           bool(stages.limited[i].any()),
-                                          self._tip_px[i].copy(), track, image)  # fmt: skip
+                                          self._tip_px[i].copy(), track, image,
+                                          sim.stage_motion_s(act.q_actual), sim.frame_s)
         self.tick("bookkeeping", clock)
         return BatchMeasurement(ok, stages.errors, measurements)
 

@@ -19,7 +19,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from ctr_oct_env.batch import BatchMeasurement, BatchSimulator
-from ctr_oct_env.simulator3d import Measurement3D, Simulator3D
+from ctr_oct_env.simulator import Measurement
+from ctr_oct_env.simulator3d import Simulator3D
 
 __all__ = ["BatchSimulator3D"]
 
@@ -90,7 +91,7 @@ class BatchSimulator3D:
             roi[rows] = plan[0]
         self.batch.render_shifted(env, shift, direction, roi, rngs, self._out)
         clock = time.perf_counter()
-        measurements: list[Measurement3D | None] = [None] * self.num_envs
+        measurements: list[Measurement | None] = [None] * self.num_envs
         for g, i in enumerate(good):
             sim, (box, offsets) = self.sims[i], plans[g]
             x0, y0, x1, y1 = box

@@ -43,6 +43,15 @@ _FD_ALPHA_RAD = 1e-3
 _FD_RHO_M = 10e-6
 
 
+class StageSpeedConfig(StrictModel):
+    """Stage speeds for the bench time (assumptions: OWIS LIMES/DRTM stages run faster, these
+    are moderate closed-loop speeds for a fiber near tissue)."""
+
+    linear_m_per_s: float = Field(2e-3, gt=0, description="linear stages, m/s (assumption)")
+    rotary_rad_per_s: float = Field(0.35, gt=0, description="rotary stages, rad/s (assumption)")
+    settle_s: float = Field(0.0, ge=0, description="added after every move, s (assumption: 0)")
+
+
 class SimConfig(StrictModel):
     """One simulated setup: robot, stages, kinematics model, imager, sample and tracker."""
 
@@ -62,6 +71,9 @@ class SimConfig(StrictModel):
     tip_depth_fraction: float = Field(
         0.35, gt=0, lt=1, description="default probe: home tip at this fraction of the depth"
     )
+    speeds: StageSpeedConfig = Field(
+        default_factory=StageSpeedConfig, description="stage speeds of the bench time"
+    )
 
     @field_validator("sample")
     @classmethod
@@ -73,19 +85,44 @@ class SimConfig(StrictModel):
 
 @dataclass(frozen=True)
 class Measurement:
-    """One control iteration: true values from the simulator, tracked ones from the image."""
+    """One control iteration, in a plane (one B-scan) or a volume (a C-scan stack): true values
+    from the simulator, tracked ones from the image, and the iteration's bench time."""
 
     q: np.ndarray  # actual joints after the stages, [α1, ρ1, α2, ρ2, α3, ρ3] (rad, m)
     q_commanded: np.ndarray  # commanded joints after limits (rad, m)
     actuator_limited: bool  # a joint or velocity limit clipped the command
-    tip_px: np.ndarray  # true fiber end [x_px, y_px, out_of_plane_m]
-    track: TrackResult  # NCC tracker output
-    image: np.ndarray  # what was rendered: the tracker's search window, or the full frame
+    tip: np.ndarray  # true fiber end [x_px, y_px, out_of_plane_m]
+    track: Any  # the tracker's output: TrackResult (plane) or Track3DResult (volume, has z_m)
+    image: np.ndarray  # plane: the search window or the full frame; volume: (n, h, w) stack
+    motion_s: float = 0.0  # bench time of the stage move, s
+    imaging_s: float = 0.0  # bench time of the acquisition, s
+    roi: tuple[int, int, int, int] | None = None  # volume: the stack's window (x0, y0, x1, y1)
+    offsets_m: np.ndarray | None = None  # volume: the slices' out-of-plane offsets (n,), m
+
+    @property
+    def tip_px(self) -> np.ndarray:
+        """The true tip [x_px, y_px, out_of_plane_m] (the name of earlier versions)."""
+        return self.tip
 
     @property
     def tracked_px(self) -> np.ndarray:
         """Tracked tip (x, y), px."""
         return np.array([self.track.x_px, self.track.y_px])
+
+    @property
+    def tracked(self) -> np.ndarray:
+        """Tracked tip [x_px, y_px, out_of_plane_m] (in a plane the tracker's z is 0)."""
+        return np.array([self.track.x_px, self.track.y_px, getattr(self.track, "z_m", 0.0)])
+
+    @property
+    def stack(self) -> np.ndarray:
+        """The volume's (n, h, w) stack (the name of the 3-D measurement of earlier versions)."""
+        return self.image
+
+    @property
+    def bench_s(self) -> float:
+        """Seconds the iteration takes on the instrument: stage motion, then acquisition."""
+        return self.motion_s + self.imaging_s
 
 
 def default_probe(config: SimConfig, kinematics: Any | None = None) -> ProbePose:
@@ -126,6 +163,9 @@ class Simulator:
         self.tracker = NCCTracker(self.config.tracker, self.config.imaging)
         self.episode: Episode | None = None
         self.state: SceneState | None = None
+        sp = self.config.speeds
+        self._speeds = np.tile([sp.rotary_rad_per_s, sp.linear_m_per_s], self.robot.n_tubes)
+        self._q_last = self.robot.q_home
 
     # -- geometry without imaging --
     def scene(self, q: np.ndarray) -> SceneState:
@@ -144,7 +184,7 @@ class Simulator:
         state = self.reset_stages(q_start, rng)
         self.reset_imaging(state, rng)
         act = self.actuators
-        return self._measure(act.q_actual, act.q_commanded, False, rng, full_frame)
+        return self._measure(act.q_actual, act.q_commanded, False, 0.0, rng, full_frame)
 
     def move(
         self, q_target: np.ndarray, rng: np.random.Generator, full_frame: bool = False
@@ -154,9 +194,8 @@ class Simulator:
         Raises :class:`~ctr_oct_env.kinematics.KinematicsError` if the solver fails or snaps.
         """
         act = self.move_stages(q_target)
-        return self._measure(
-            act.q_actual, act.q_commanded, bool(np.any(act.limited)), rng, full_frame
-        )
+        return self._measure(act.q_actual, act.q_commanded, bool(np.any(act.limited)),
+                             self.stage_motion_s(act.q_actual), rng, full_frame)
 
     # -- the robot's side (the paper's computer 1): stages and kinematics --
     def reset_stages(
@@ -167,8 +206,21 @@ class Simulator:
         scene there. ``rng`` seeds the stages' scatter stream (one integer drawn)."""
         self.kinematics.reset()
         self.actuators.reset(q_start, rng)
+        self._q_last = np.asarray(q_start, dtype=np.float64).copy()
         self.state = self.scene(self.actuators.q_actual)
         return self.state
+
+    def stage_motion_s(self, q_actual: np.ndarray) -> float:
+        """Bench time of the stages' move from where they stood to ``q_actual`` (remembered):
+        the largest joint move over its speed (the stages move together), plus settling."""
+        moved = np.abs(q_actual - self._q_last) / self._speeds
+        self._q_last = np.array(q_actual, dtype=np.float64)
+        return float(moved.max()) + self.config.speeds.settle_s
+
+    @property
+    def frame_s(self) -> float:
+        """Bench time of one B-scan: the paper's frame period (25 frames/s), s."""
+        return 1.0 / self.config.imaging.frame_rate_hz
 
     def move_stages(self, q_target: np.ndarray) -> ActuatorResult:
         """Command the stages toward ``q_target`` (rad, m) and solve the scene they reach
@@ -202,11 +254,10 @@ class Simulator:
         track = self.tracker.update(image, (0, 0) if roi is None else roi[:2])
         return image, track, self.imager.tip_pixel(self.state)
 
-    def _measure(
-        self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, rng: np.random.Generator, full: bool
-    ) -> Measurement:
+    def _measure(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
+                 rng: np.random.Generator, full: bool) -> Measurement:
         image, track, tip = self.observe(rng, full)
-        return Measurement(q, q_cmd, limited, tip, track, image)
+        return Measurement(q, q_cmd, limited, tip, track, image, motion_s, self.frame_s)
 
     def frame(self, rng: np.random.Generator) -> np.ndarray:
         """The full current B-scan (uint8, 350 × 500) with noise drawn from ``rng``."""

@@ -11,62 +11,52 @@ window (:meth:`VolumeImager.acquisition_s`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.joints import JointSet, JointSetConfig
 from ctr_oct_env.oct.imager import Episode
 from ctr_oct_env.oct.volume import VolumeConfig, VolumeImager
-from ctr_oct_env.simulator import SimConfig, Simulator
+from ctr_oct_env.simulator import Measurement, SimConfig, Simulator, StageSpeedConfig
 from ctr_oct_env.tracking3d import Track3DResult, VolumeTracker
 
 __all__ = ["Measurement3D", "Sim3DConfig", "Simulator3D", "StageSpeedConfig"]
 
 
-class StageSpeedConfig(StrictModel):
-    """Stage speeds for the bench time (assumptions: OWIS LIMES/DRTM stages run faster, these
-    are moderate closed-loop speeds for a fiber near tissue)."""
-
-    linear_m_per_s: float = Field(2e-3, gt=0, description="linear stages, m/s (assumption)")
-    rotary_rad_per_s: float = Field(0.35, gt=0, description="rotary stages, rad/s (assumption)")
-    settle_s: float = Field(0.0, ge=0, description="added after every move, s (assumption: 0)")
-
-
 class Sim3DConfig(StrictModel):
-    """The 2-D setup plus the actuated joints, the C-scan and the stage speeds."""
+    """The 2-D setup (its stage speeds included) plus the actuated joints and the C-scan.
+
+    ``speeds`` given here (as the 3-D config of earlier versions had them) are the setup's
+    ``sim.speeds``.
+    """
 
     sim: SimConfig = Field(default_factory=SimConfig)
     joints: JointSetConfig = Field(default_factory=JointSetConfig)
     volume: VolumeConfig = Field(default_factory=VolumeConfig)
-    speeds: StageSpeedConfig = Field(default_factory=StageSpeedConfig)
 
-
-@dataclass(frozen=True)
-class Measurement3D:
-    """One 3-D control iteration: truth from the simulator, the track from the stack."""
-
-    q: np.ndarray  # actual joints after the stages (6,) rad, m
-    q_commanded: np.ndarray
-    actuator_limited: bool
-    tip: np.ndarray  # true fiber end [x_px, y_px, out_of_plane_m]
-    track: Track3DResult
-    stack: np.ndarray  # (n_slices, h, w) uint8: the search window of every slice
-    motion_s: float  # bench time of the stage move
-    imaging_s: float  # bench time of the acquisition
-    roi: tuple[int, int, int, int]  # the stack's window in the B-scan (x0, y0, x1, y1), px
-    offsets_m: np.ndarray  # (n_slices,) the slices' out-of-plane offsets, m
+    @model_validator(mode="before")
+    @classmethod
+    def _speeds_into_sim(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or "speeds" not in data:
+            return data
+        data = dict(data)
+        sim = data.get("sim")
+        sim = sim.model_dump() if isinstance(sim, SimConfig) else dict(sim or {})
+        if "speeds" in sim:
+            raise ValueError("give the stage speeds once: sim.speeds (or the older speeds)")
+        sim["speeds"] = data.pop("speeds")
+        data["sim"] = sim
+        return data
 
     @property
-    def bench_s(self) -> float:
-        return self.motion_s + self.imaging_s
+    def speeds(self) -> StageSpeedConfig:
+        return self.sim.speeds
 
-    @property
-    def tracked(self) -> np.ndarray:
-        """Tracked tip [x_px, y_px, out_of_plane_m]."""
-        return np.array([self.track.x_px, self.track.y_px, self.track.z_m])
+
+Measurement3D = Measurement  # the one Measurement (ctr_oct_env.simulator), for one version
 
 
 class Simulator3D:
@@ -79,9 +69,6 @@ class Simulator3D:
         self.joints = JointSet(self.config.joints, self.robot.q_home)
         self.volume = VolumeImager(self.sim.imager, self.config.volume)
         self.tracker = VolumeTracker(self.sim.tracker, self.config.volume)
-        s = self.config.speeds
-        self._speeds = np.tile([s.rotary_rad_per_s, s.linear_m_per_s], self.robot.n_tubes)
-        self._q_last = self.robot.q_home
 
     @property
     def kinematics(self):
@@ -102,7 +89,7 @@ class Simulator3D:
                                            pool_size=self.sim.config.sample_pool_size)
 
     def reset(self, q_start: np.ndarray, rng: np.random.Generator,
-              episode: Episode | None = None) -> Measurement3D:
+              episode: Episode | None = None) -> Measurement:
         """Stages at ``q_start``, the sample ``episode`` (None: a new one), the template from the
         slice through the tip."""
         if episode is None:
@@ -115,10 +102,9 @@ class Simulator3D:
         region = imager.render(episode, self.volume.slice_scene(state, float(tip[2])), rng, roi)
         self.tracker.reset(region, roi[:2], tip)
         q = np.asarray(q_start, dtype=np.float64).copy()
-        self._q_last = q
         return self._measure(q, q.copy(), False, 0.0, rng)
 
-    def move(self, q_target: np.ndarray, rng: np.random.Generator) -> Measurement3D:
+    def move(self, q_target: np.ndarray, rng: np.random.Generator) -> Measurement:
         """One iteration: command, solve, acquire, track (raises KinematicsError on a failure)."""
         act = self.sim.move_stages(q_target)
         motion = self.stage_motion_s(act.q_actual)
@@ -126,10 +112,8 @@ class Simulator3D:
                              rng)
 
     def stage_motion_s(self, q_actual: np.ndarray) -> float:
-        """Bench time of the stages' move from where they stood to ``q_actual`` (remembered)."""
-        moved = np.abs(q_actual - self._q_last) / self._speeds
-        self._q_last = np.array(q_actual, dtype=np.float64)
-        return float(moved.max()) + self.config.speeds.settle_s
+        """Bench time of the stages' move to ``q_actual`` (:meth:`Simulator.stage_motion_s`)."""
+        return self.sim.stage_motion_s(q_actual)
 
     def acquisition(self) -> tuple[tuple[int, int, int, int], np.ndarray]:
         """The next C-scan: the search window (x0, y0, x1, y1) px and the slice offsets (m)."""
@@ -158,12 +142,12 @@ class Simulator3D:
 
     def measurement(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
                     stack: np.ndarray, roi: tuple[int, int, int, int], offsets_m: np.ndarray
-                    ) -> Measurement3D:
+                    ) -> Measurement:
         """The iteration's record: the stages' result, then the stack tracked."""
         _, track, tip, imaging_s = self.track(stack, roi, offsets_m)
-        return Measurement3D(q, q_cmd, limited, tip, track, stack, motion_s, imaging_s,
-                             tuple(int(v) for v in roi), np.asarray(offsets_m, dtype=np.float64))
+        return Measurement(q, q_cmd, limited, tip, track, stack, motion_s, imaging_s,
+                           tuple(int(v) for v in roi), np.asarray(offsets_m, dtype=np.float64))
 
     def _measure(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
-                 rng: np.random.Generator) -> Measurement3D:
+                 rng: np.random.Generator) -> Measurement:
         return self.measurement(q, q_cmd, limited, motion_s, *self.acquire(rng))

@@ -134,7 +134,7 @@ class PositioningTask:
 
     def errors(self, m: Measurement, target_px: np.ndarray) -> Errors:
         """Tracked and true errors of one measurement (one array operation for both)."""
-        both = np.array([[m.track.x_px, m.track.y_px], [m.tip_px[0], m.tip_px[1]]])
+        both = np.array([[m.track.x_px, m.track.y_px], [m.tip[0], m.tip[1]]])
         e = (both - target_px[:2]) * self.pixel_size_um * self._mask
         return Errors(e[0], e[1])
 
@@ -145,7 +145,7 @@ class PositioningTask:
 
     def end_reason(self, m: Measurement, errors: Errors) -> str | None:
         """Why the episode ends after measurement ``m`` (None: it goes on)."""
-        if not self.in_field(m.tip_px):
+        if not self.in_field(m.tip):
             return OUT_OF_FIELD
         return self.tracked_end_reason(m.track.lost, errors.tracked_norm_um)
 

@@ -31,7 +31,8 @@ from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.tasks import OUT_OF_VOLUME, NoStartFound, PositioningTask, TaskConfig, is_failure
 
 if TYPE_CHECKING:
-    from ctr_oct_env.simulator3d import Measurement3D, Simulator3D
+    from ctr_oct_env.simulator import Measurement
+    from ctr_oct_env.simulator3d import Simulator3D
 
 __all__ = ["Errors3D", "PositioningTask3D", "Task3DConfig"]
 
@@ -106,14 +107,14 @@ class PositioningTask3D:
         """(tip − target) in µm of [x_px, y_px, z_m] points; batched over leading axes."""
         return (np.asarray(tip, dtype=np.float64) - np.asarray(target)) * self.scale_um
 
-    def errors(self, m: Measurement3D, target: np.ndarray) -> Errors3D:
+    def errors(self, m: Measurement, target: np.ndarray) -> Errors3D:
         return Errors3D(self.error_um(m.tracked, target), self.error_um(m.tip, target))
 
     def in_volume(self, tip: np.ndarray) -> bool:
         return bool(self.rules.in_field(tip)
                     and abs(tip[2]) * 1e6 <= self.config.volume_half_um)  # fmt: skip
 
-    def end_reason(self, m: Measurement3D, errors: Errors3D) -> str | None:
+    def end_reason(self, m: Measurement, errors: Errors3D) -> str | None:
         if not self.in_volume(m.tip):
             return OUT_OF_VOLUME
         return self.rules.tracked_end_reason(m.track.lost, errors.tracked_norm_um)

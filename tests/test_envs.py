@@ -339,3 +339,26 @@ def test_a_randomized_draw_with_no_start_in_view_is_drawn_again(env_id, monkeypa
         NoStartFound("nothing in view")))
     with pytest.raises(NoStartFound, match="nothing in view"):
         nominal.reset(seed=0)  # a nominal setup that shows no start is a configuration error
+
+
+def test_bench_time_is_the_stage_move_then_one_frame() -> None:
+    """2-D bench time (as the 3-D ids'): the slowest joint's move at its stage speed plus
+    settling, then one B-scan at the paper's 25 frames/s; the episode's is their sum."""
+    env = make("CTROCT-Coords-v0")
+    u = env.unwrapped
+    speeds = u.config.sim.speeds
+    per_joint = np.tile([speeds.rotary_rad_per_s, speeds.linear_m_per_s], 3)  # rad/s, m/s
+    _, info = env.reset(seed=5)
+    assert info["episode_bench_s"] == 0.0
+    # the first move counts from the commanded start (as in 3-D), later ones from the stages
+    q, total = u._last.measurement.q_commanded, 0.0
+    for a in ([0.5, 0.0], [0.0, 1.0], [-1.0, -1.0], [0.0, 0.0]):
+        *_, info = env.step(np.array(a, dtype=np.float32))
+        motion = np.max(np.abs(info["q"] - q) / per_joint) + speeds.settle_s
+        assert info["motion_s"] == pytest.approx(motion, rel=1e-12)
+        assert info["imaging_s"] == 1.0 / 25.0
+        assert info["bench_s"] == pytest.approx(motion + 0.04, rel=1e-12)
+        total += info["bench_s"]
+        assert info["episode_bench_s"] == pytest.approx(total, rel=1e-12)
+        q = info["q"]
+    assert info["motion_s"] == speeds.settle_s  # no action, no move

@@ -141,9 +141,11 @@ class MeasuredStep(abc.ABC):
 
     task: Any
     _last: _Last | None
+    bench_s: float  # the episode's bench time so far (stage motion and acquisitions), s
 
     def _measured(self, m: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """The step after the simulator measured ``m`` (the vector env batches the part before)."""
+        self.bench_s += m.bench_s
         m = self._advance(m)
         errors = self.task.errors(m, self._goal())
         reason = self.task.end_reason(m, errors)
@@ -167,6 +169,10 @@ class MeasuredStep(abc.ABC):
             "error_um": errors.true_norm_um,
             "tracked_error_um": errors.tracked_norm_um,
             **self._info_extra(m, errors),
+            "bench_s": float(m.bench_s),
+            "imaging_s": float(m.imaging_s),
+            "motion_s": float(m.motion_s),
+            "episode_bench_s": float(self.bench_s),
             "score": float(m.track.score),
             "q": m.q.copy(),
             "actuator_limited": m.actuator_limited,
@@ -242,6 +248,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         self._command = self.joints.u(q_start)
         self._trail.clear()
         self.steps = 0
+        self.bench_s = 0.0
         m = self._latency.reset(
             self.sim.reset(q_start, self.np_random, full_frame=self.needs_full_frame)
         )
@@ -297,8 +304,8 @@ class CTROCTEnv(MeasuredStep, gym.Env):
 
     def _info_extra(self, m: Measurement, errors: Errors) -> dict[str, Any]:
         return {
-            "tip_px": m.tip_px[:2].copy(),
-            "out_of_plane_um": float(m.tip_px[2] * 1e6),
+            "tip_px": m.tip[:2].copy(),
+            "out_of_plane_um": float(m.tip[2] * 1e6),
             "tracked_px": m.tracked_px,
             "target_px": self.target_px.copy(),
         }

@@ -23,7 +23,8 @@ from ctr_oct_env.joints import tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.oct.imager import Episode
 from ctr_oct_env.randomization import RandomizationConfig, randomized_sim_config
-from ctr_oct_env.simulator3d import Measurement3D, Sim3DConfig, Simulator3D
+from ctr_oct_env.simulator import Measurement
+from ctr_oct_env.simulator3d import Sim3DConfig, Simulator3D
 from ctr_oct_env.tasks import solver_failure
 from ctr_oct_env.tasks3d import Errors3D, PositioningTask3D, Task3DConfig
 
@@ -91,7 +92,7 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
     def _make_observation_space(self) -> gym.spaces.Space: ...
 
     @abc.abstractmethod
-    def _observe(self, m: Measurement3D, errors: Errors3D) -> Any: ...
+    def _observe(self, m: Measurement, errors: Errors3D) -> Any: ...
 
     def _reward(self, observation: Any, errors: Errors3D, reason: str | None) -> float:
         return self.task.step_reward(errors, reason)
@@ -151,29 +152,24 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         """Commanded joints (6,) rad, m: the actuated inputs moved by the scaled action."""
         return self.joints.q(self.joints.command(self._command, action))
 
-    def _advance(self, m: Measurement3D) -> Measurement3D:
+    def _advance(self, m: Measurement) -> Measurement:
         self._command = self.joints.u(m.q_commanded)
         self.steps += 1
-        self.bench_s += m.bench_s
         return m
 
     def _goal(self) -> np.ndarray:
         return self.target
 
-    def _remember(self, m: Measurement3D, errors: Errors3D, obs: Any) -> None:
+    def _remember(self, m: Measurement, errors: Errors3D, obs: Any) -> None:
         self._last = _Last(m, errors, obs)
         self._trail.append(m.tracked)
 
-    def _info_extra(self, m: Measurement3D, errors: Errors3D) -> dict[str, Any]:
-        """Per-axis errors, points [x_px, y_px, z_m] and the bench time of the step and episode."""
+    def _info_extra(self, m: Measurement, errors: Errors3D) -> dict[str, Any]:
+        """Per-axis errors and points [x_px, y_px, z_m]."""
         return {
             "error_xyz_um": errors.true_um.copy(),
             "tracked_error_xyz_um": errors.tracked_um.copy(),
             "tip": m.tip.copy(),
             "tracked": m.tracked,
             "target": self.target.copy(),
-            "bench_s": float(m.bench_s),
-            "imaging_s": float(m.imaging_s),
-            "motion_s": float(m.motion_s),
-            "episode_bench_s": float(self.bench_s),
         }

@@ -125,7 +125,9 @@ class CoordsEnv(CTROCTEnv):
     by tracking bias.
     ``info`` always has ``is_success``, ``error_um``, ``tracked_error_um``, ``tip_px``,
     ``tracked_px``, ``target_px``, ``q``, ``score``, ``failure``
-    (:func:`ctr_oct_env.tasks.is_failure` of the end reason), and ``reason`` on an end.
+    (:func:`ctr_oct_env.tasks.is_failure` of the end reason), the bench time as in the 3-D ids
+    (``bench_s``: this iteration's stage motion at ``sim.speeds`` plus one B-scan at 25 frames/s;
+    ``motion_s``, ``imaging_s``, ``episode_bench_s``), and ``reason`` on an end.
 
     ## Arguments
     ``gym.make("CTROCT-Coords-v0", config=None, task=None, render_mode=None)``: ``config`` is an

@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.envs.base3d import CTROCT3DEnv
-from ctr_oct_env.simulator3d import Measurement3D
+from ctr_oct_env.simulator import Measurement
 from ctr_oct_env.tasks import is_failure
 from ctr_oct_env.tasks3d import Errors3D
 
@@ -88,7 +88,7 @@ class Coords3DEnv(CTROCT3DEnv):
     def _make_observation_space(self) -> gym.spaces.Box:
         return gym.spaces.Box(OBS_LOW, -OBS_LOW, dtype=np.float32)
 
-    def _observe(self, m: Measurement3D, errors: Errors3D) -> np.ndarray:
+    def _observe(self, m: Measurement, errors: Errors3D) -> np.ndarray:
         return coords3d_observation(self, m.tracked, self.target, errors.tracked_um,
                                     m.track.score)
 
@@ -113,7 +113,7 @@ class Goal3DEnv(CTROCT3DEnv):
         obs = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         return gym.spaces.Dict({"observation": obs, "achieved_goal": goal, "desired_goal": goal})
 
-    def _observe(self, m: Measurement3D, errors: Errors3D) -> dict[str, np.ndarray]:
+    def _observe(self, m: Measurement, errors: Errors3D) -> dict[str, np.ndarray]:
         tip = np.clip(normalized(self, m.tracked), -1, 1).astype(np.float32)
         return {
             "observation": np.append(tip, np.float32(np.clip(m.track.score, -1, 1))),

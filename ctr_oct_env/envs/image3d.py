@@ -8,7 +8,7 @@ import numpy as np
 
 from ctr_oct_env.envs.base3d import CTROCT3DEnv
 from ctr_oct_env.envs.image import TARGET_MARK_SIGMA_PX
-from ctr_oct_env.simulator3d import Measurement3D
+from ctr_oct_env.simulator import Measurement
 from ctr_oct_env.tasks3d import Errors3D
 
 SCAN_MARK = 128  # peak grey level of the scan's centre mark in the maps (the target's: 255)
@@ -57,7 +57,7 @@ def scan_views(roi: tuple[int, int, int, int], offsets_m: np.ndarray, target: np
     return np.stack([window, plane, face])
 
 
-def image3d_observation(m: Measurement3D, target: np.ndarray, shape: tuple[int, int],
+def image3d_observation(m: Measurement, target: np.ndarray, shape: tuple[int, int],
                         half_depth_m: float, s: int) -> np.ndarray:
     """The ``CTROCT3D-Image-v0`` observation (n_slices + 3, s, s) uint8 of one iteration."""
     slices = [cv2.resize(np.ascontiguousarray(k), (s, s), interpolation=cv2.INTER_AREA)
@@ -98,7 +98,7 @@ class Image3DEnv(CTROCT3DEnv):
         n, s = self.sim.config.volume.n_slices, self.config.image_size_px
         return gym.spaces.Box(0, 255, shape=(n + 3, s, s), dtype=np.uint8)
 
-    def _observe(self, m: Measurement3D, errors: Errors3D) -> np.ndarray:
+    def _observe(self, m: Measurement, errors: Errors3D) -> np.ndarray:
         return image3d_observation(m, self.target, (self.height_px, self.width_px),
                                    self.config.task.volume_half_um * 1e-6,
                                    self.config.image_size_px)
