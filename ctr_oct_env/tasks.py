@@ -96,10 +96,11 @@ class TaskConfig(StrictModel):
 
 @dataclass(frozen=True)
 class Errors:
-    """Tip − target of one measurement, µm along image (X, Y), the untested axis zeroed.
+    """Tip − target of one measurement, µm: along image (X, Y) in a plane (the untested axis
+    zeroed), along image X, Y and the plane normal in a volume.
 
-    The norms are ``np.hypot`` of the components, the same arithmetic one row at a time and
-    batched.
+    The norms are ``np.hypot`` of two components and ``np.linalg.norm`` of three, the same
+    arithmetic one row at a time and batched.
     """
 
     tracked_um: np.ndarray  # from the NCC tracker: what observations and rewards use
@@ -113,8 +114,10 @@ class Errors:
 
 
 def norm_um(error_um: np.ndarray) -> float:
-    """|error| of an (X, Y) error in µm."""
-    return float(np.hypot(error_um[0], error_um[1]))
+    """|error| of an (X, Y) or (X, Y, Z) error in µm."""
+    if len(error_um) == 2:
+        return float(np.hypot(error_um[0], error_um[1]))
+    return float(np.linalg.norm(error_um))
 
 
 class PositioningTask:

@@ -19,7 +19,6 @@ and the renderer would draw the fiber through it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,7 +27,14 @@ from pydantic import Field, model_validator
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.joints import tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
-from ctr_oct_env.tasks import OUT_OF_VOLUME, NoStartFound, PositioningTask, TaskConfig, is_failure
+from ctr_oct_env.tasks import (
+    OUT_OF_VOLUME,
+    Errors,
+    NoStartFound,
+    PositioningTask,
+    TaskConfig,
+    is_failure,
+)
 
 if TYPE_CHECKING:
     from ctr_oct_env.simulator import Measurement
@@ -80,18 +86,7 @@ class Task3DConfig(StrictModel):
                           min_target_distance_um=0.0)  # fmt: skip
 
 
-@dataclass(frozen=True)
-class Errors3D:
-    """Tip − target (3,) µm along image X, Y and the plane normal; tracked and true."""
-
-    tracked_um: np.ndarray
-    true_um: np.ndarray
-    tracked_norm_um: float = field(init=False)
-    true_norm_um: float = field(init=False)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "tracked_norm_um", float(np.linalg.norm(self.tracked_um)))
-        object.__setattr__(self, "true_norm_um", float(np.linalg.norm(self.true_um)))
+Errors3D = Errors  # the one Errors (ctr_oct_env.tasks), for one version
 
 
 class PositioningTask3D:
@@ -107,23 +102,23 @@ class PositioningTask3D:
         """(tip − target) in µm of [x_px, y_px, z_m] points; batched over leading axes."""
         return (np.asarray(tip, dtype=np.float64) - np.asarray(target)) * self.scale_um
 
-    def errors(self, m: Measurement, target: np.ndarray) -> Errors3D:
-        return Errors3D(self.error_um(m.tracked, target), self.error_um(m.tip, target))
+    def errors(self, m: Measurement, target: np.ndarray) -> Errors:
+        return Errors(self.error_um(m.tracked, target), self.error_um(m.tip, target))
 
     def in_volume(self, tip: np.ndarray) -> bool:
         return bool(self.rules.in_field(tip)
                     and abs(tip[2]) * 1e6 <= self.config.volume_half_um)  # fmt: skip
 
-    def end_reason(self, m: Measurement, errors: Errors3D) -> str | None:
+    def end_reason(self, m: Measurement, errors: Errors) -> str | None:
         if not self.in_volume(m.tip):
             return OUT_OF_VOLUME
         return self.rules.tracked_end_reason(m.track.lost, errors.tracked_norm_um)
 
-    def step_reward(self, errors: Errors3D, reason: str | None) -> float:
+    def step_reward(self, errors: Errors, reason: str | None) -> float:
         return float(self.rules.reward(errors.tracked_norm_um, is_failure(reason)))
 
-    def is_success(self, reason: str | None, errors: Errors3D) -> bool:
-        return self.rules.is_success(reason, errors)  # type: ignore[arg-type]
+    def is_success(self, reason: str | None, errors: Errors) -> bool:
+        return self.rules.is_success(reason, errors)
 
     # -- starts and targets --
     def input_ranges(self, sim: Simulator3D) -> np.ndarray:

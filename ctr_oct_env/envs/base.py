@@ -102,9 +102,10 @@ def draw_marks(frame: np.ndarray, trail: deque[np.ndarray], target_px: np.ndarra
 
 
 class MeasurementDelay:
-    """What a controller with ``frames`` of latency sees: the image and track of frames ago.
+    """What a controller with ``frames`` of latency sees: the image (or stack, with its window and
+    slice offsets) and track of frames ago.
 
-    The robot and the simulator's truth (``tip_px``, ``q``) stay current.
+    The robot, the bench time and the simulator's truth (``tip``, ``q``) stay current.
     """
 
     def __init__(self, frames: int) -> None:
@@ -118,7 +119,9 @@ class MeasurementDelay:
     def __call__(self, m: Measurement) -> Measurement:
         self._queue.append(m)
         old = self._queue[0]
-        return m if old is m else replace(m, track=old.track, image=old.image)
+        if old is m:
+            return m
+        return replace(m, track=old.track, image=old.image, roi=old.roi, offsets_m=old.offsets_m)
 
 
 def with_redraws(draw: Callable[[], T], randomized: bool) -> T:
@@ -134,13 +137,17 @@ def with_redraws(draw: Callable[[], T], randomized: bool) -> T:
 
 
 class MeasuredStep(abc.ABC):
-    """The end of ``step()`` every id shares: from the simulator's measurement (or its solver
-    failure) to errors, end, observation, reward and info. An env defines ``_advance`` (the
-    bookkeeping of a move: command, step count, latency or bench time), ``_goal`` and
-    ``_info_extra`` (its positions and costs in ``info``)."""
+    """What every id shares, plane or volume: the action through the joint set, and the end of
+    ``step()`` from the simulator's measurement (or its solver failure) to errors, end,
+    observation, reward and info. An env defines ``_goal`` and ``_info_extra`` (its positions in
+    ``info``) and holds ``joints``, ``task``, ``_command``, ``steps``, ``_latency`` and
+    ``_trail``."""
 
     task: Any
+    joints: JointSet
     _last: _Last | None
+    _trail: deque[np.ndarray]
+    _latency: MeasurementDelay
     bench_s: float  # the episode's bench time so far (stage motion and acquisitions), s
 
     def _measured(self, m: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
@@ -182,9 +189,30 @@ class MeasuredStep(abc.ABC):
             info["reason"] = reason
         return info
 
-    @abc.abstractmethod
+    def _check_render_mode(self, render_mode: str | None) -> None:
+        modes = self.metadata["render_modes"]  # type: ignore[attr-defined]
+        if render_mode is not None and render_mode not in modes:
+            raise ValueError(f"render_mode={render_mode!r} is not supported; use one of {modes} "
+                             "or None")
+
+    def _joint_target(self, action: np.ndarray) -> np.ndarray:
+        """Commanded joints (6,) rad, m: the actuated inputs moved by the scaled action."""
+        return self.joints.q(self.joints.command(self._command, action))
+
     def _advance(self, m: Any) -> Any:
-        """Bookkeeping of one move; returns the measurement the controller sees."""
+        """Bookkeeping of one move (the command, the step count); returns the measurement the
+        controller sees: the image and track of ``latency_frames`` ago."""
+        self._command = self.joints.u(m.q_commanded)
+        self.steps += 1
+        return self._latency(m)
+
+    def _reward(self, observation: Any, errors: Errors, reason: str | None) -> float:
+        """The task's reward of one step (the Goal envs compute it from their goals)."""
+        return self.task.step_reward(errors, reason)
+
+    def _remember(self, m: Any, errors: Errors, obs: Any) -> None:
+        self._last = _Last(m, errors, obs)
+        self._trail.append(m.tracked)
 
     @abc.abstractmethod
     def _goal(self) -> np.ndarray:
@@ -207,11 +235,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         cfg = EnvConfig.from_any(config)
         if task is not None:
             cfg = cfg.replace(task=cfg.task.replace(task=task))
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode={render_mode!r} is not supported; use one of "
-                f"{self.metadata['render_modes']} or None"
-            )
+        self._check_render_mode(render_mode)
         self.config = cfg
         self.render_mode = render_mode
         self.sim = Simulator(cfg.sim)
@@ -223,7 +247,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         self.observation_space = self._make_observation_space()
         self._trail: deque[np.ndarray] = deque(maxlen=max(cfg.trail_length, 1))
         self._latency = MeasurementDelay(cfg.latency_frames)
-        self._last: _Last | None = None
+        self._last = None
 
     # -- what subclasses define --
     @abc.abstractmethod
@@ -233,10 +257,6 @@ class CTROCTEnv(MeasuredStep, gym.Env):
     @abc.abstractmethod
     def _observe(self, m: Measurement, errors: Errors) -> Any:
         """The observation of one measurement (tracker outputs only, never the truth)."""
-
-    def _reward(self, observation: Any, errors: Errors, reason: str | None) -> float:
-        """The task's reward of one step (the Goal env computes it from its goals)."""
-        return self.task.step_reward(errors, reason)
 
     # -- Gymnasium API --
     def reset(
@@ -278,11 +298,6 @@ class CTROCTEnv(MeasuredStep, gym.Env):
             return self._failed_solve(solver_failure(err))
         return self._measured(m)
 
-    def _advance(self, m: Measurement) -> Measurement:
-        self._command = self.joints.u(m.q_commanded)
-        self.steps += 1
-        return self._latency(m)  # the image and track the controller has: latency_frames old
-
     def _goal(self) -> np.ndarray:
         return self.target_px
 
@@ -294,14 +309,6 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         return draw_marks(frame, self._trail, self.target_px, m.track.lost)
 
     # -- pieces of a step --
-    def _joint_target(self, action: np.ndarray) -> np.ndarray:
-        """Commanded joints (6,) rad, m: the inputs moved by the scaled action."""
-        return self.joints.q(self.joints.command(self._command, action))
-
-    def _remember(self, m: Measurement, errors: Errors, obs: Any) -> None:
-        self._last = _Last(m, errors, obs)
-        self._trail.append(m.tracked_px)
-
     def _info_extra(self, m: Measurement, errors: Errors) -> dict[str, Any]:
         return {
             "tip_px": m.tip[:2].copy(),

@@ -18,15 +18,15 @@ import numpy as np
 from pydantic import Field
 
 from ctr_oct_env.config import StrictModel
-from ctr_oct_env.envs.base import MeasuredStep, _Last, draw_marks, with_redraws
+from ctr_oct_env.envs.base import MeasuredStep, MeasurementDelay, draw_marks, with_redraws
 from ctr_oct_env.joints import tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.oct.imager import Episode
 from ctr_oct_env.randomization import RandomizationConfig, randomized_sim_config
 from ctr_oct_env.simulator import Measurement
 from ctr_oct_env.simulator3d import Sim3DConfig, Simulator3D
-from ctr_oct_env.tasks import solver_failure
-from ctr_oct_env.tasks3d import Errors3D, PositioningTask3D, Task3DConfig
+from ctr_oct_env.tasks import Errors, solver_failure
+from ctr_oct_env.tasks3d import PositioningTask3D, Task3DConfig
 
 
 class Env3DConfig(StrictModel):
@@ -45,6 +45,9 @@ class Env3DConfig(StrictModel):
     randomization: RandomizationConfig = Field(default_factory=RandomizationConfig)
     max_step_um: float = Field(40.0, gt=0, le=150, description="tip motion at |a| = 1, µm")
     image_size_px: int = Field(64, ge=36, le=256, description="Image id: side of each channel, px")
+    latency_frames: int = Field(
+        0, ge=0, le=25, description="the agent sees the stack and track of this many frames ago"
+    )
     trail_length: int = Field(30, ge=0, description="render: tracked positions drawn")
 
 
@@ -69,11 +72,7 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
 
     def __init__(self, config: ConfigLike = None, render_mode: str | None = None) -> None:
         cfg = Env3DConfig.from_any(config)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode={render_mode!r} is not supported; use one of "
-                f"{self.metadata['render_modes']} or None"
-            )
+        self._check_render_mode(render_mode)
         self.config = cfg
         self.render_mode = render_mode
         self.sim = Simulator3D(cfg.sim)
@@ -86,16 +85,14 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
                                            dtype=np.float32)
         self.observation_space = self._make_observation_space()
         self._trail: deque[np.ndarray] = deque(maxlen=max(cfg.trail_length, 1))
-        self._last: _Last | None = None
+        self._latency = MeasurementDelay(cfg.latency_frames)
+        self._last = None
 
     @abc.abstractmethod
     def _make_observation_space(self) -> gym.spaces.Space: ...
 
     @abc.abstractmethod
-    def _observe(self, m: Measurement, errors: Errors3D) -> Any: ...
-
-    def _reward(self, observation: Any, errors: Errors3D, reason: str | None) -> float:
-        return self.task.step_reward(errors, reason)
+    def _observe(self, m: Measurement, errors: Errors) -> Any: ...
 
     # -- Gymnasium API --
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -107,7 +104,7 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         self._trail.clear()
         self.steps = 0
         self.bench_s = 0.0
-        m = self.sim.reset(q_start, self.np_random, episode)
+        m = self._latency.reset(self.sim.reset(q_start, self.np_random, episode))
         errors = self.task.errors(m, self.target)
         obs = self._observe(m, errors)
         self._remember(m, errors, obs)
@@ -148,23 +145,10 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         return draw_marks(frame, self._trail, self.target, m.track.lost)
 
     # -- pieces --
-    def _joint_target(self, action: np.ndarray) -> np.ndarray:
-        """Commanded joints (6,) rad, m: the actuated inputs moved by the scaled action."""
-        return self.joints.q(self.joints.command(self._command, action))
-
-    def _advance(self, m: Measurement) -> Measurement:
-        self._command = self.joints.u(m.q_commanded)
-        self.steps += 1
-        return m
-
     def _goal(self) -> np.ndarray:
         return self.target
 
-    def _remember(self, m: Measurement, errors: Errors3D, obs: Any) -> None:
-        self._last = _Last(m, errors, obs)
-        self._trail.append(m.tracked)
-
-    def _info_extra(self, m: Measurement, errors: Errors3D) -> dict[str, Any]:
+    def _info_extra(self, m: Measurement, errors: Errors) -> dict[str, Any]:
         """Per-axis errors and points [x_px, y_px, z_m]."""
         return {
             "error_xyz_um": errors.true_um.copy(),

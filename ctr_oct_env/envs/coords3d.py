@@ -10,8 +10,7 @@ import numpy as np
 
 from ctr_oct_env.envs.base3d import CTROCT3DEnv
 from ctr_oct_env.simulator import Measurement
-from ctr_oct_env.tasks import is_failure
-from ctr_oct_env.tasks3d import Errors3D
+from ctr_oct_env.tasks import Errors, is_failure
 
 FINE_ERROR_SCALE_UM = 200.0  # tanh scale of the fine error features, µm (as in 2-D)
 OBS_LOW = np.array([-1] * 6 + [-2] * 3 + [-1] * 4, dtype=np.float32)
@@ -88,7 +87,7 @@ class Coords3DEnv(CTROCT3DEnv):
     def _make_observation_space(self) -> gym.spaces.Box:
         return gym.spaces.Box(OBS_LOW, -OBS_LOW, dtype=np.float32)
 
-    def _observe(self, m: Measurement, errors: Errors3D) -> np.ndarray:
+    def _observe(self, m: Measurement, errors: Errors) -> np.ndarray:
         return coords3d_observation(self, m.tracked, self.target, errors.tracked_um,
                                     m.track.score)
 
@@ -113,7 +112,7 @@ class Goal3DEnv(CTROCT3DEnv):
         obs = gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         return gym.spaces.Dict({"observation": obs, "achieved_goal": goal, "desired_goal": goal})
 
-    def _observe(self, m: Measurement, errors: Errors3D) -> dict[str, np.ndarray]:
+    def _observe(self, m: Measurement, errors: Errors) -> dict[str, np.ndarray]:
         tip = np.clip(normalized(self, m.tracked), -1, 1).astype(np.float32)
         return {
             "observation": np.append(tip, np.float32(np.clip(m.track.score, -1, 1))),
@@ -139,6 +138,6 @@ class Goal3DEnv(CTROCT3DEnv):
         return self.task.rules.reward(e if e.ndim else float(e),
                                       failed if e.ndim else bool(failed))
 
-    def _reward(self, observation: Any, errors: Errors3D, reason: str | None) -> float:
+    def _reward(self, observation: Any, errors: Errors, reason: str | None) -> float:
         goals = observation["achieved_goal"], observation["desired_goal"]
         return float(self.compute_reward(*goals, {"failure": is_failure(reason)}))

@@ -9,7 +9,7 @@ import numpy as np
 from ctr_oct_env.envs.base3d import CTROCT3DEnv
 from ctr_oct_env.envs.image import TARGET_MARK_SIGMA_PX
 from ctr_oct_env.simulator import Measurement
-from ctr_oct_env.tasks3d import Errors3D
+from ctr_oct_env.tasks import Errors
 
 SCAN_MARK = 128  # peak grey level of the scan's centre mark in the maps (the target's: 255)
 
@@ -98,7 +98,7 @@ class Image3DEnv(CTROCT3DEnv):
         n, s = self.sim.config.volume.n_slices, self.config.image_size_px
         return gym.spaces.Box(0, 255, shape=(n + 3, s, s), dtype=np.uint8)
 
-    def _observe(self, m: Measurement, errors: Errors3D) -> np.ndarray:
+    def _observe(self, m: Measurement, errors: Errors) -> np.ndarray:
         return image3d_observation(m, self.target, (self.height_px, self.width_px),
                                    self.config.task.volume_half_um * 1e-6,
                                    self.config.image_size_px)
