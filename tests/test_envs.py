@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ctr_oct_env
-from ctr_oct_env import ENV_IDS
+from ctr_oct_env import ENV3D_IDS, ENV_IDS
 from ctr_oct_env.config import ConfigError
 from ctr_oct_env.registration import MAX_EPISODE_STEPS
 from ctr_oct_env.tasks import LOST, OUT_OF_FIELD, REACHED, TASKS, is_failure
@@ -295,21 +295,25 @@ def test_sample_pool_reuses_seeded_samples_and_fresh_draws_differ() -> None:
     assert not np.array_equal(a, fresh.unwrapped.sim.episode.sample.field)
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", [*ENV_IDS, *ENV3D_IDS])
 def test_latency_delays_what_the_agent_sees_not_the_robot(env_id: str) -> None:
-    now, late = make(env_id), make(env_id, config={"latency_frames": 2})
+    mk = gym.make if env_id in ENV3D_IDS else make
+    now, late = mk(env_id), mk(env_id, config={"latency_frames": 2})
     obs_now = [now.reset(seed=5)[0]]
     obs_late = [late.reset(seed=5)[0]]
     tracked_now, tracked_late = [], []
+    tip, tracked = ("tip", "tracked") if env_id in ENV3D_IDS else ("tip_px", "tracked_px")
     for k in range(8):
-        action = np.array([0.3 * np.sin(k), -0.4], dtype=np.float32)
+        action = np.full(now.action_space.shape, -0.4, dtype=np.float32)
+        action[0] = 0.3 * np.sin(k)
         o1, _, t1, _, i1 = now.step(action)
         o2, _, t2, _, i2 = late.step(action)
-        assert np.array_equal(i1["tip_px"], i2["tip_px"]) and np.array_equal(i1["q"], i2["q"])
+        assert np.array_equal(i1[tip], i2[tip]) and np.array_equal(i1["q"], i2["q"])
+        assert i1["bench_s"] == i2["bench_s"]  # the instrument's time is not delayed
         obs_now.append(o1)
         obs_late.append(o2)
-        tracked_now.append(i1["tracked_px"])
-        tracked_late.append(i2["tracked_px"])
+        tracked_now.append(i1[tracked])
+        tracked_late.append(i2[tracked])
         if t1 or t2:
             break
     for k in range(2, len(obs_late)):  # what it sees at step k is what it would have at k - 2
