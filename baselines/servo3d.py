@@ -49,8 +49,8 @@ class Device3D:
     @classmethod
     def from_env(cls, env: Any) -> Device3D:
         u = env.unwrapped
-        return cls(u.width_px, u.height_px, tuple(u.config.sim.sim.imaging.pixel_size_um),
-                   u.config.task.volume_half_um, u.sim.joints.k)  # fmt: skip
+        return cls(u.width_px, u.height_px, tuple(u.config.sim.imaging.pixel_size_um),
+                   u.config.task.volume_half_um, u.joints.k)  # fmt: skip
 
 
 class VisualServo3DPolicy(VisualServoPolicy):

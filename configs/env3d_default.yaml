@@ -1,6 +1,6 @@
 # The 3-D envs' defaults (CTROCT3D-Coords-v0, CTROCT3D-Goal-v0; ctr_oct_env.envs.base3d.Env3DConfig).
+joints: {inputs: [alpha1, rho2, rho3]}     # chosen by ctr-oct bench jointsets (docs/3d.md)
 sim:
-  joints: {inputs: [alpha1, rho2, rho3]}   # chosen by ctr-oct bench jointsets (docs/3d.md)
   volume: {n_slices: 3, slice_spacing_m: 5.0e-5, a_scan_rate_hz: 76000.0, slice_overhead_s: 0.0}
   speeds: {linear_m_per_s: 2.0e-3, rotary_rad_per_s: 0.35, settle_s: 0.0}
 task:

@@ -1,9 +1,9 @@
 """N 3-D simulators stepped together: one compiled call per stage of a 3-D control iteration.
 
-:class:`BatchSimulator3D` holds N :class:`~ctr_oct_env.simulator3d.Simulator3D` objects and runs
-:meth:`Simulator3D.move` for all of them at once: the stages and kinematics of every env in one
-call of the 2-D batch (:meth:`BatchSimulator.move_stages`, over each 3-D simulator's own 2-D
-simulator), then every slice of every env's C-scan in one parallel call
+:class:`BatchSimulator3D` holds N volume :class:`~ctr_oct_env.simulator.Simulator` objects and
+runs :meth:`Simulator.move` for all of them at once: the stages and kinematics of every env in
+one call of the plane batch (:meth:`BatchSimulator.move_stages`), then every slice of every
+env's C-scan in one parallel call
 (:meth:`BatchSimulator.render_shifted`: slice k is the scene moved by −z_k n̂, as
 :meth:`VolumeImager.slice_scene`), then each env's 3-D tracker. The compiled stages are the
 single simulator's, on the same arrays, so every env evolves bit for bit as its simulator alone
@@ -19,8 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ctr_oct_env.batch import BatchMeasurement, BatchSimulator
-from ctr_oct_env.simulator import Measurement
-from ctr_oct_env.simulator3d import Simulator3D
+from ctr_oct_env.simulator import Measurement, Simulator
 
 __all__ = ["BatchSimulator3D"]
 
@@ -28,16 +27,16 @@ __all__ = ["BatchSimulator3D"]
 class BatchSimulator3D:
     """N 3-D simulators stepped by batched compiled calls (see the module docstring)."""
 
-    def __init__(self, sims: Sequence[Simulator3D]) -> None:
+    def __init__(self, sims: Sequence[Simulator]) -> None:
         if not sims:
             raise ValueError("BatchSimulator3D needs at least one simulator")
-        self.sims: list[Simulator3D] = []
+        self.sims: list[Simulator] = []
         self._n_slices = sims[0].config.volume.n_slices
         for sim in sims:
             self._check(sim)
             self.sims.append(sim)
-        self.batch = BatchSimulator([s.sim for s in self.sims])
-        tracker = sims[0].sim.config.tracker
+        self.batch = BatchSimulator(self.sims)
+        tracker = sims[0].config.tracker
         (tw, th), (mx, my) = tracker.template_size_px, tracker.search_margin_px
         self._window = (th + 2 * my + 1, tw + 2 * mx + 1)
         self._out = np.zeros((len(self.sims) * self._n_slices, *self._window), dtype=np.uint8)
@@ -51,17 +50,17 @@ class BatchSimulator3D:
         """s spent per stage of :meth:`move`, summed over calls."""
         return self.batch.timings
 
-    def adopt(self, i: int, sim: Simulator3D) -> None:
+    def adopt(self, i: int, sim: Simulator) -> None:
         """Env ``i`` now runs ``sim`` (after a reset that built a new simulator)."""
         self._check(sim)
         self.sims[i] = sim
-        self.batch.adopt(i, sim.sim)
+        self.batch.adopt(i, sim)
 
     def refresh_episode(self, i: int) -> None:
         """Env ``i``'s simulator started a new episode (new sample and texture arrays)."""
         self.batch.refresh_episode(i)
 
-    def _check(self, sim: Simulator3D) -> None:
+    def _check(self, sim: Simulator) -> None:
         if sim.config.volume.n_slices != self._n_slices:
             raise ValueError(
                 "every simulator of a 3-D batch needs the same slice count: "
@@ -70,7 +69,7 @@ class BatchSimulator3D:
 
     def move(self, q_targets: np.ndarray, rngs: Sequence[np.random.Generator],
              active: np.ndarray) -> BatchMeasurement:
-        """:meth:`Simulator3D.move` of every ``active`` env at ``q_targets[i]`` (N, 2n)."""
+        """:meth:`Simulator.move` of every ``active`` env at ``q_targets[i]`` (N, 2n)."""
         stages = self.batch.move_stages(q_targets, active)
         good = np.flatnonzero(stages.ok)
         n = self._n_slices
@@ -83,7 +82,7 @@ class BatchSimulator3D:
             sim = self.sims[i]
             plan = sim.acquisition()
             plans.append(plan)
-            state = sim.sim.state
+            state = sim.state
             d = state.fiber_direction  # SceneState renormalises it on every move: so do we
             rows = slice(g * n, (g + 1) * n)
             direction[rows] = d / float(np.linalg.norm(d))
@@ -96,7 +95,7 @@ class BatchSimulator3D:
             sim, (box, offsets) = self.sims[i], plans[g]
             x0, y0, x1, y1 = box
             stack = self._out[g * n : (g + 1) * n, : y1 - y0, : x1 - x0].copy()
-            act = sim.sim.actuators
+            act = sim.actuators
             q = act.q_actual
             measurements[i] = sim.measurement(q, act.q_commanded, bool(stages.limited[i].any()),
                                               sim.stage_motion_s(q), stack, box, offsets)

@@ -36,7 +36,9 @@ from ctr_oct_env.oct import (
     scene_from_backbone,
     scene_from_nodes,
 )
-from ctr_oct_env.tracking import NCCTracker, TrackerConfig, TrackResult
+from ctr_oct_env.oct.volume import VolumeConfig, VolumeImager
+from ctr_oct_env.tracking import NCCTracker, TrackerConfig
+from ctr_oct_env.tracking3d import VolumeTracker
 
 # Finite-difference steps for the probe's default orientation (small against the field).
 _FD_ALPHA_RAD = 1e-3
@@ -73,6 +75,10 @@ class SimConfig(StrictModel):
     )
     speeds: StageSpeedConfig = Field(
         default_factory=StageSpeedConfig, description="stage speeds of the bench time"
+    )
+    volume: VolumeConfig | None = Field(
+        None, description="None: one B-scan per iteration (the paper's plane); a C-scan: "
+        "n slices around the last tracked depth (the 3-D ids)",
     )
 
     @field_validator("sample")
@@ -151,7 +157,12 @@ def default_probe(config: SimConfig, kinematics: Any | None = None) -> ProbePose
 
 
 class Simulator:
-    """Robot, stages, kinematics, imager and tracker composed into one bench."""
+    """Robot, stages, kinematics, imager and tracker composed into one bench (see the module doc).
+
+    With ``config.volume`` it acquires a C-scan stack around the last tracked depth each
+    iteration and tracks the tip in 3-D (:attr:`volume`, :attr:`volume_tracker`); without, one
+    B-scan (the paper's plane).
+    """
 
     def __init__(self, config: SimConfig | None = None) -> None:
         self.config = config or SimConfig()
@@ -161,6 +172,9 @@ class Simulator:
         self.probe = self.config.probe or default_probe(self.config, self.kinematics)
         self.imager = OCTImager(self.config.imaging, self.probe, self.config.fiber)
         self.tracker = NCCTracker(self.config.tracker, self.config.imaging)
+        vol = self.config.volume
+        self.volume = None if vol is None else VolumeImager(self.imager, vol)
+        self.volume_tracker = None if vol is None else VolumeTracker(self.tracker, vol)
         self.episode: Episode | None = None
         self.state: SceneState | None = None
         sp = self.config.speeds
@@ -176,15 +190,27 @@ class Simulator:
         """True fiber end at ``q`` as [x_px, y_px, out_of_plane_m]."""
         return self.imager.tip_pixel(self.scene(q))
 
+    tip = tip_pixel
+
     # -- one episode: both sides --
-    def reset(
-        self, q_start: np.ndarray, rng: np.random.Generator, full_frame: bool = False
-    ) -> Measurement:
-        """New sample draw, stages at ``q_start``, template taken at the known start tip."""
+    def new_episode(self, rng: np.random.Generator) -> Episode:
+        """Draw an episode's sample and fiber texture (the 3-D task draws it before its start
+        and target, which must clear the sample's surface)."""
+        return self.imager.new_episode(self.config.sample, rng,
+                                       pool_size=self.config.sample_pool_size)
+
+    def reset(self, q_start: np.ndarray, rng: np.random.Generator, *, full_frame: bool = False,
+              episode: Episode | None = None) -> Measurement:
+        """Stages at ``q_start``, the sample ``episode`` (None: a new draw after the stages'),
+        the tracker's template taken at the known start tip (in a volume: from the slice
+        through it)."""
         state = self.reset_stages(q_start, rng)
-        self.reset_imaging(state, rng)
-        act = self.actuators
-        return self._measure(act.q_actual, act.q_commanded, False, 0.0, rng, full_frame)
+        self.reset_imaging(state, rng, episode)
+        if self.volume is None:
+            act = self.actuators
+            return self._measure(act.q_actual, act.q_commanded, False, 0.0, rng, full_frame)
+        q = np.asarray(q_start, dtype=np.float64).copy()
+        return self._measure(q, q.copy(), False, 0.0, rng, full_frame)
 
     def move(
         self, q_target: np.ndarray, rng: np.random.Generator, full_frame: bool = False
@@ -210,6 +236,13 @@ class Simulator:
         self.state = self.scene(self.actuators.q_actual)
         return self.state
 
+    def move_stages(self, q_target: np.ndarray) -> ActuatorResult:
+        """Command the stages toward ``q_target`` (rad, m) and solve the scene they reach
+        (their scatter from the stream :meth:`reset_stages` seeded)."""
+        act = self.actuators.command(q_target)
+        self.state = self.scene(act.q_actual)
+        return act
+
     def stage_motion_s(self, q_actual: np.ndarray) -> float:
         """Bench time of the stages' move from where they stood to ``q_actual`` (remembered):
         the largest joint move over its speed (the stages move together), plus settling."""
@@ -222,45 +255,73 @@ class Simulator:
         """Bench time of one B-scan: the paper's frame period (25 frames/s), s."""
         return 1.0 / self.config.imaging.frame_rate_hz
 
-    def move_stages(self, q_target: np.ndarray) -> ActuatorResult:
-        """Command the stages toward ``q_target`` (rad, m) and solve the scene they reach
-        (their scatter from the stream :meth:`reset_stages` seeded)."""
-        act = self.actuators.command(q_target)
-        self.state = self.scene(act.q_actual)
-        return act
-
     # -- the imaging side (the paper's computer 2): imager and tracker --
-    def reset_imaging(self, state: SceneState, rng: np.random.Generator) -> None:
-        """New sample draw from ``rng``; the tracker's template at the true tip of ``state``."""
+    def reset_imaging(self, state: SceneState, rng: np.random.Generator,
+                      episode: Episode | None = None) -> None:
+        """The sample ``episode`` (None: a new draw from ``rng``); the tracker's template at the
+        true tip of ``state`` (in a volume: in the slice through it)."""
         self.state = state
-        self.episode = self.imager.new_episode(
-            self.config.sample, rng, pool_size=self.config.sample_pool_size
-        )
+        self.episode = self.new_episode(rng) if episode is None else episode
         tip = self.imager.tip_pixel(state)
         roi = self.tracker.template_roi(tip[:2])
-        self.tracker.reset(self.imager.render(self.episode, state, rng, roi=roi), roi[:2], tip[:2])
+        if self.volume_tracker is None:
+            region = self.imager.render(self.episode, state, rng, roi=roi)
+            self.tracker.reset(region, roi[:2], tip[:2])
+            return
+        scene = self.volume.slice_scene(state, float(tip[2]))
+        self.volume_tracker.reset(self.imager.render(self.episode, scene, rng, roi), roi[:2], tip)
 
     def observe(
         self, rng: np.random.Generator, full_frame: bool = False
-    ) -> tuple[np.ndarray, TrackResult, np.ndarray]:
-        """Image the current scene (search window only unless ``full_frame``) and track the tip.
-
-        Returns (image, track, true tip [x_px, y_px, out_of_plane_m]).
-        """
+    ) -> tuple[np.ndarray, Any, np.ndarray]:
+        """Image the current scene (in the plane: the search window only unless ``full_frame``;
+        in a volume: the stack around the last estimate) and track the tip. Returns (image or
+        stack, track, true tip [x_px, y_px, out_of_plane_m])."""
         if self.episode is None or self.state is None:
             raise RuntimeError("Simulator.observe() called before reset_imaging()")
+        if self.volume_tracker is not None:
+            stack, roi, offsets = self.acquire(rng)
+            track = self.volume_tracker.update(stack, roi[:2], offsets)
+            return stack, track, self.imager.tip_pixel(self.state)
         roi = None if full_frame else self.tracker.search_roi()
         image = self.imager.render(self.episode, self.state, rng, roi=roi)
         track = self.tracker.update(image, (0, 0) if roi is None else roi[:2])
         return image, track, self.imager.tip_pixel(self.state)
 
+    def acquisition(self) -> tuple[tuple[int, int, int, int], np.ndarray]:
+        """The next C-scan: the search window (x0, y0, x1, y1) px and the slice offsets (m)."""
+        return self.volume_tracker.search_roi(), self.volume.offsets_m(self.volume_tracker.z_m)
+
+    def acquire(self, rng: np.random.Generator
+                ) -> tuple[np.ndarray, tuple[int, int, int, int], np.ndarray]:
+        """The stack around the last estimate: (stack, window, offsets), see :meth:`acquisition`."""
+        roi, offsets = self.acquisition()
+        stack = self.volume.render_stack(self.episode, self.state, rng, self.volume_tracker.z_m,
+                                         roi)
+        return stack, roi, offsets
+
+    def measurement(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
+                    stack: np.ndarray, roi: tuple[int, int, int, int], offsets_m: np.ndarray
+                    ) -> Measurement:
+        """A volume iteration's record: the stages' result, then ``stack`` (acquired over
+        ``roi`` at ``offsets_m``) tracked."""
+        track = self.volume_tracker.update(stack, roi[:2], offsets_m)
+        tip = self.imager.tip_pixel(self.state)
+        imaging_s = self.volume.acquisition_s(roi[2] - roi[0])
+        return Measurement(q, q_cmd, limited, tip, track, stack, motion_s, imaging_s,
+                           tuple(int(v) for v in roi), np.asarray(offsets_m, dtype=np.float64))
+
     def _measure(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
                  rng: np.random.Generator, full: bool) -> Measurement:
+        if self.volume is not None:
+            return self.measurement(q, q_cmd, limited, motion_s, *self.acquire(rng))
         image, track, tip = self.observe(rng, full)
         return Measurement(q, q_cmd, limited, tip, track, image, motion_s, self.frame_s)
 
-    def frame(self, rng: np.random.Generator) -> np.ndarray:
-        """The full current B-scan (uint8, 350 × 500) with noise drawn from ``rng``."""
+    def frame(self, rng: np.random.Generator, z_m: float | None = None) -> np.ndarray:
+        """The full current B-scan (uint8, 350 × 500) with noise drawn from ``rng``; ``z_m``:
+        the slice that far out of the plane instead (m)."""
         if self.episode is None or self.state is None:
             raise RuntimeError("Simulator.frame() called before reset()")
-        return self.imager.render(self.episode, self.state, rng)
+        state = self.state if z_m is None else self.volume.slice_scene(self.state, z_m)
+        return self.imager.render(self.episode, state, rng)

@@ -37,8 +37,8 @@ from ctr_oct_env.tasks import (
 )
 
 if TYPE_CHECKING:
-    from ctr_oct_env.simulator import Measurement
-    from ctr_oct_env.simulator3d import Simulator3D
+    from ctr_oct_env.joints import JointSet
+    from ctr_oct_env.simulator import Measurement, Simulator
 
 __all__ = ["Errors3D", "PositioningTask3D", "Task3DConfig"]
 
@@ -121,10 +121,9 @@ class PositioningTask3D:
         return self.rules.is_success(reason, errors)
 
     # -- starts and targets --
-    def input_ranges(self, sim: Simulator3D) -> np.ndarray:
+    def input_ranges(self, sim: Simulator, joints: JointSet) -> np.ndarray:
         """Half-range (k,) of each input (rad or m): ``tip_range_um`` of tip motion at home."""
         cfg = self.config
-        joints = sim.joints
         sim.kinematics.reset()
         norms = np.linalg.norm(
             tip_jacobian(lambda q: self.error_um(sim.tip(q), np.zeros(3)), joints,
@@ -132,7 +131,7 @@ class PositioningTask3D:
         caps = np.where(joints.rotary, cfg.max_rotary_range_rad, cfg.max_linear_range_m)
         return np.minimum(cfg.tip_range_um / np.maximum(norms, 1e-30), caps)
 
-    def sample(self, sim: Simulator3D, rng: np.random.Generator, half: np.ndarray,
+    def sample(self, sim: Simulator, joints: JointSet, rng: np.random.Generator, half: np.ndarray,
                surface_px: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Start joints (6,) and a reachable target [x_px, y_px, z_m] (see the module doc).
 
@@ -140,9 +139,9 @@ class PositioningTask3D:
         test, as for a bench without a sample).
         """
         cfg = self.config
-        _, start_tip, q_start = self._draw(sim, rng, half, surface_px)
+        _, start_tip, q_start = self._draw(sim, joints, rng, half, surface_px)
         for _ in range(cfg.max_tries):
-            _, tip, _ = self._draw(sim, rng, half, surface_px)
+            _, tip, _ = self._draw(sim, joints, rng, half, surface_px)
             if np.linalg.norm(self.error_um(start_tip, tip)) >= cfg.min_target_distance_um:
                 return q_start, tip
         raise NoStartFound(
@@ -162,13 +161,13 @@ class PositioningTask3D:
         below = surface_px[max(x - reach, 0): x + reach + 1]
         return bool(below.size == 0 or tip[1] + clearance / px_y <= below.min())
 
-    def _draw(self, sim: Simulator3D, rng: np.random.Generator, half: np.ndarray,
+    def _draw(self, sim: Simulator, joints: JointSet, rng: np.random.Generator, half: np.ndarray,
               surface_px: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cfg = self.config
         margin = cfg.field_margin_px
         for _ in range(cfg.max_tries):
             u = rng.uniform(-half, half)
-            q = sim.joints.q(u)
+            q = joints.q(u)
             if not sim.robot.is_within_limits(q):
                 continue
             try:

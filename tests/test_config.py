@@ -54,7 +54,8 @@ def test_a_bad_config_reference_names_what_is_allowed(value, message) -> None:
         ("CTROCT-Coords-v0", {"sim": {"sample": "banana"}}, "sim.sample"),
         ("CTROCT-Image-v0", {"randomization": {"samples": ["kiwi", "banana"]}},
          "randomization.samples"),
-        ("CTROCT3D-Coords-v0", {"sim": {"sim": {"sample": "banana"}}}, "sim.sim.sample"),
+        ("CTROCT3D-Coords-v0", {"sim": {"sample": "banana"}}, "sim.sample"),
+        ("CTROCT3D-Coords-v0", {"sim": {"sim": {"sample": "banana"}}}, "sim.sample"),  # old
     ],
 )  # fmt: skip
 def test_a_bad_sample_name_fails_at_construction(env_id, config, field) -> None:

@@ -102,10 +102,10 @@ def test_observations_in_space_info_complete_and_ends_known() -> None:
 def test_starts_and_targets_keep_the_fiber_clear_of_the_sample() -> None:
     env = gym.make("CTROCT3D-Coords-v0", config="randomized")
     u = env.unwrapped
-    radius_px = 120.0 / u.sim.sim.config.imaging.pixel_size_um[1]
+    radius_px = 120.0 / u.sim.config.imaging.pixel_size_um[1]
     for seed in range(12):
         _, info = env.reset(seed=seed)
-        surface = u.sim.sim.episode.sample.surface_px
+        surface = u.sim.episode.sample.surface_px
         for point in (info["tip"], info["target"]):
             x = round(float(point[0]))
             assert point[1] + radius_px < surface[x - 5 : x + 6].min()  # no contact
@@ -152,7 +152,7 @@ def test_make_vec_sync_equals_single_envs() -> None:
 
 def test_the_joint_set_is_configurable() -> None:
     env = gym.make("CTROCT3D-Coords-v0",
-                   config={"sim": {"joints": {"inputs": ["rho1", "alpha3", "rho23"]}}})
+                   config={"joints": {"inputs": ["rho1", "alpha3", "rho23"]}})
     assert env.action_space.shape == (3,)
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([0.0, 1.0, 0.0], dtype=np.float32))

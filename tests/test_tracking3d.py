@@ -7,24 +7,24 @@ import pytest
 
 from ctr_oct_env.config import ConfigError
 from ctr_oct_env.oct.volume import VolumeConfig
-from ctr_oct_env.simulator3d import Sim3DConfig, Simulator3D
+from ctr_oct_env.simulator import SimConfig, Simulator
 from ctr_oct_env.tracking3d import subslice_offset
 
 
-def _sim(**volume) -> Simulator3D:
-    return Simulator3D(Sim3DConfig(volume=VolumeConfig(**volume)))
+def _sim(**volume) -> Simulator:
+    return Simulator(SimConfig(volume=VolumeConfig(**volume)))
 
 
 def test_centre_slice_is_the_b_scan_of_the_imager() -> None:
     sim = _sim()
     rng = np.random.default_rng(0)
     sim.reset(sim.robot.q_home, rng)
-    roi = sim.tracker.search_roi()
-    stack = sim.volume.render_stack(sim.sim.episode, sim.sim.state, np.random.default_rng(1),
+    roi = sim.volume_tracker.search_roi()
+    stack = sim.volume.render_stack(sim.episode, sim.state, np.random.default_rng(1),
                                     0.0, roi)
     r = np.random.default_rng(1)
     r.random(3)  # the first slice's draws
-    plane = sim.sim.imager.render(sim.sim.episode, sim.sim.state, r, roi=roi)
+    plane = sim.imager.render(sim.episode, sim.state, r, roi=roi)
     assert np.array_equal(stack[1], plane)
 
 
@@ -54,8 +54,8 @@ def test_out_of_plane_offset_is_tracked_within_a_fraction_of_the_pitch(dz_um: fl
     sim = _sim()
     rng = np.random.default_rng(2)
     sim.reset(sim.robot.q_home, rng)
-    sim.sim.state = sim.volume.slice_scene(sim.sim.state, -dz_um * 1e-6)  # move the tip by +dz
-    _, track, tip, _ = sim.observe(rng)
+    sim.state = sim.volume.slice_scene(sim.state, -dz_um * 1e-6)  # move the tip by +dz
+    _, track, tip = sim.observe(rng)
     assert tip[2] == pytest.approx(dz_um * 1e-6, abs=1e-9)
     assert not track.lost
     assert abs(track.z_m - tip[2]) * 1e6 < 15.0
@@ -66,8 +66,8 @@ def test_a_tip_far_out_of_the_stack_is_lost_and_the_estimate_stays() -> None:
     sim = _sim()
     rng = np.random.default_rng(3)
     sim.reset(sim.robot.q_home, rng)
-    z0 = sim.tracker.z_m
-    sim.sim.state = sim.volume.slice_scene(sim.sim.state, -400e-6)
-    _, track, _, _ = sim.observe(rng)
+    z0 = sim.volume_tracker.z_m
+    sim.state = sim.volume.slice_scene(sim.state, -400e-6)
+    _, track, _ = sim.observe(rng)
     assert track.lost and track.lost_test is not None
     assert track.z_m == z0

@@ -47,7 +47,7 @@ def _one(n: int, pitch_m: float, episodes: int) -> dict[str, float]:
         steps += out["steps"]
     wall = time.perf_counter() - t0
     e = np.array(errs)
-    roi = sim.tracker.search_roi()
+    roi = sim.volume_tracker.search_roi()
     return {
         "rms_x_um": float(np.sqrt(np.mean(e[:, 0] ** 2))),
         "rms_y_um": float(np.sqrt(np.mean(e[:, 1] ** 2))),

@@ -1,7 +1,7 @@
 """The Gymnasium layer of the 3-D task: config, episodes, one step, ends, info, rendering.
 
 Subclasses (:mod:`ctr_oct_env.envs.coords3d`) say what the agent observes. The physics lives in
-:class:`~ctr_oct_env.simulator3d.Simulator3D`, the rules in
+:class:`~ctr_oct_env.simulator.Simulator` with a volume acquisition, the rules in
 :class:`~ctr_oct_env.tasks3d.PositioningTask3D`.
 """
 
@@ -15,16 +15,16 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.envs.base import MeasuredStep, MeasurementDelay, draw_marks, with_redraws
-from ctr_oct_env.joints import tip_jacobian
+from ctr_oct_env.joints import JointSet, JointSetConfig, tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.oct.imager import Episode
+from ctr_oct_env.oct.volume import VolumeConfig
 from ctr_oct_env.randomization import RandomizationConfig, randomized_sim_config
-from ctr_oct_env.simulator import Measurement
-from ctr_oct_env.simulator3d import Sim3DConfig, Simulator3D
+from ctr_oct_env.simulator import Measurement, SimConfig, Simulator
 from ctr_oct_env.tasks import Errors, solver_failure
 from ctr_oct_env.tasks3d import PositioningTask3D, Task3DConfig
 
@@ -32,15 +32,20 @@ from ctr_oct_env.tasks3d import PositioningTask3D, Task3DConfig
 class Env3DConfig(StrictModel):
     """Everything a 3-D env id can be configured with (``gym.make(id, config=...)``).
 
-    ``max_step_um`` scales the action: at |a_j| = 1 input j moves the tip this far at home
-    (from the home Jacobian), capped by the stages' velocity limit; about a third of the
-    tracker's in-plane search margin and of the C-scan's out-of-plane capture, so one step
-    cannot outrun the tracker.
+    ``sim`` is the one simulator's config with a volume acquisition (``sim.volume``, a C-scan;
+    the default when left out); ``joints`` the actuated inputs. ``max_step_um`` scales the
+    action: at |a_j| = 1 input j moves the tip this far at home (from the home Jacobian), capped
+    by the stages' velocity limit; about a third of the tracker's in-plane search margin and of
+    the C-scan's out-of-plane capture, so one step cannot outrun the tracker.
+
+    The nesting of earlier versions (``sim: {sim: {...}, joints, volume, speeds}``) is read as
+    ``sim: {..., volume, speeds}`` and ``joints``, for one version.
     """
 
     preset_kind: ClassVar[str] = "env3d"  # presets: configs/env3d_<name>.yaml
 
-    sim: Sim3DConfig = Field(default_factory=Sim3DConfig)
+    sim: SimConfig = Field(default_factory=lambda: SimConfig(volume=VolumeConfig()))
+    joints: JointSetConfig = Field(default_factory=JointSetConfig)
     task: Task3DConfig = Field(default_factory=Task3DConfig)
     randomization: RandomizationConfig = Field(default_factory=RandomizationConfig)
     max_step_um: float = Field(40.0, gt=0, le=150, description="tip motion at |a| = 1, µm")
@@ -50,18 +55,43 @@ class Env3DConfig(StrictModel):
     )
     trail_length: int = Field(30, ge=0, description="render: tracked positions drawn")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _volume_sim(cls, data: Any) -> Any:
+        """The old nesting flattened (see the class doc); a volume when ``sim`` has none."""
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        sim = data.get("sim")
+        sim = sim.model_dump() if isinstance(sim, SimConfig) else dict(sim or {})
+        if "sim" in sim or "joints" in sim:  # the nesting of earlier versions
+            inner = sim.pop("sim", None)
+            inner = inner.model_dump() if isinstance(inner, SimConfig) else dict(inner or {})
+            if "joints" in sim:
+                if "joints" in data:
+                    raise ValueError("give the joints once: joints (or the older sim.joints)")
+                data["joints"] = sim.pop("joints")
+            sim = {**inner, **sim}
+        sim.setdefault("volume", {})
+        if sim["volume"] is None:
+            raise ValueError("sim.volume: the 3-D ids acquire a C-scan; give its settings or "
+                             "leave it out for the default")  # fmt: skip
+        data["sim"] = sim
+        return data
+
 
 ConfigLike = Env3DConfig | Mapping[str, Any] | str | Path | None
 
 
-def action_scale(sim: Simulator3D, task: PositioningTask3D, step_um: float) -> np.ndarray:
+def action_scale(sim: Simulator, joints: JointSet, task: PositioningTask3D, step_um: float
+                 ) -> np.ndarray:
     """Input increment (k,) (rad or m) at |a| = 1: ``step_um`` of tip motion at home, capped by
     the stages' per-step velocity limit."""
     sim.kinematics.reset()
-    jac = tip_jacobian(lambda q: task.error_um(sim.tip(q), np.zeros(3)), sim.joints,
-                       np.zeros(sim.joints.k))
-    act = sim.sim.config.actuators
-    cap = np.where(sim.joints.rotary, act.max_rotary_step_rad, act.max_linear_step_m)
+    jac = tip_jacobian(lambda q: task.error_um(sim.tip(q), np.zeros(3)), joints,
+                       np.zeros(joints.k))
+    act = sim.config.actuators
+    cap = np.where(joints.rotary, act.max_rotary_step_rad, act.max_linear_step_m)
     return np.minimum(step_um / np.maximum(np.linalg.norm(jac, axis=0), 1e-30), cap)
 
 
@@ -75,13 +105,14 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         self._check_render_mode(render_mode)
         self.config = cfg
         self.render_mode = render_mode
-        self.sim = Simulator3D(cfg.sim)
-        self.task = PositioningTask3D(cfg.task, cfg.sim.sim.imaging)
-        self.height_px, self.width_px = cfg.sim.sim.imaging.shape
-        self.joints = self.sim.joints.scaled(action_scale(self.sim, self.task, cfg.max_step_um))
+        self.sim = Simulator(cfg.sim)
+        self.task = PositioningTask3D(cfg.task, cfg.sim.imaging)
+        self.height_px, self.width_px = cfg.sim.imaging.shape
+        joints = JointSet(cfg.joints, self.sim.robot.q_home)
+        self.joints = joints.scaled(action_scale(self.sim, joints, self.task, cfg.max_step_um))
         self.scale = self.joints.scale
-        self._half = self.task.input_ranges(self.sim)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.sim.joints.k,),
+        self._half = self.task.input_ranges(self.sim, self.joints)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.joints.k,),
                                            dtype=np.float32)
         self.observation_space = self._make_observation_space()
         self._trail: deque[np.ndarray] = deque(maxlen=max(cfg.trail_length, 1))
@@ -104,7 +135,7 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         self._trail.clear()
         self.steps = 0
         self.bench_s = 0.0
-        m = self._latency.reset(self.sim.reset(q_start, self.np_random, episode))
+        m = self._latency.reset(self.sim.reset(q_start, self.np_random, episode=episode))
         errors = self.task.errors(m, self.target)
         obs = self._observe(m, errors)
         self._remember(m, errors, obs)
@@ -116,10 +147,11 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
 
         def draw() -> tuple[Episode, np.ndarray, np.ndarray]:
             if cfg.randomization.enabled:
-                sim = randomized_sim_config(cfg.sim.sim, cfg.randomization, self.np_random)
-                self.sim = Simulator3D(cfg.sim.replace(sim=sim))
+                self.sim = Simulator(
+                    randomized_sim_config(cfg.sim, cfg.randomization, self.np_random)
+                )
             episode = self.sim.new_episode(self.np_random)
-            q_start, target = self.task.sample(self.sim, self.np_random, self._half,
+            q_start, target = self.task.sample(self.sim, self.joints, self.np_random, self._half,
                                                episode.sample.surface_px)
             return episode, q_start, target
 
@@ -138,10 +170,8 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         if self.render_mode != "rgb_array" or self._last is None:
             return None
         m = self._last.measurement
-        sim = self.sim
         rng = np.random.default_rng([self._render_seed, self.steps])
-        scene = sim.volume.slice_scene(sim.sim.state, m.track.z_m)
-        frame = sim.sim.imager.render(sim.sim.episode, scene, rng)
+        frame = self.sim.frame(rng, z_m=m.track.z_m)
         return draw_marks(frame, self._trail, self.target, m.track.lost)
 
     # -- pieces --

@@ -41,7 +41,7 @@ class Coords3DEnv(CTROCT3DEnv):
     ## Description
     The 3-D extension of the paper's task (docs/3d.md): the target is a point in the tissue
     volume; three joints are actuated (default α1, ρ2, ρ3, chosen by ``ctr-oct bench
-    jointsets``; ``config={"sim": {"joints": {"inputs": [...]}}}`` picks others). Each step is
+    jointsets``; ``config={"joints": {"inputs": [...]}}`` picks others). Each step is
     one control iteration: one command, one C-scan of a few parallel B-scan slices around the
     last tracked tip, one 3-D NCC tracking update (:mod:`ctr_oct_env.tracking3d`).
 
