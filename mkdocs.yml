@@ -50,6 +50,7 @@ nav:
       - Tracking: tracking.md
       - Stages: stages.md
       - The bench bridge: bridge.md
+      - Calibration: calibration.md
   - API reference:
       - Environments: api/envs.md
       - Simulator: api/simulator.md
@@ -57,6 +58,7 @@ nav:
       - Kinematics: api/kinematics.md
       - OCT imaging: api/oct.md
       - Tracking: api/tracking.md
+      - Calibration: api/calibration.md
       - Evaluation harness: api/evaluation.md
       - Baselines (servos): api/baselines.md
       - Loading agents: api/agents.md

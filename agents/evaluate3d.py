@@ -1,13 +1,15 @@
 """The 3-D evaluation: the 3-D servo and the 3-D agents on the same held-out episodes.
 
 Every policy runs the 3-D task from the same seeds (``HELD_OUT_SEED`` + i, never used in
-training or tuning), on the id it observes (the servo and the coordinate agents
-``CTROCT3D-Coords-v0``, the pixel agent ``CTROCT3D-Image-v0``: the same episodes, tested), on
-the nominal simulator and with domain randomization (the ``randomized`` preset's ranges). Per
-policy and condition: success (ended "reached" with the true 3-D error within ξ), iterations to
-success (probing moves included), **bench time to success** (the episode's stage motion and
-C-scan acquisitions on the instrument, s, from ``info["episode_bench_s"]``), final true error,
-failures; 95 % bootstrap intervals.
+training or tuning; ``split="validation"``: ``VALIDATION_SEED`` + i, where decisions such as
+``servo3d-tuned`` against ``servo3d`` are taken; ``"tuning"``: ``TUNING_SEED`` + i), on the id
+it observes (the servo and the coordinate agents ``CTROCT3D-Coords-v0``, the pixel agent
+``CTROCT3D-Image-v0``: the same episodes, tested), on the nominal simulator and with domain
+randomization (the ``randomized`` preset's ranges). Per policy and condition: success (ended
+"reached" with the true 3-D error within ξ), iterations to success (probing moves included),
+**bench time to success** (the episode's stage motion and C-scan acquisitions on the
+instrument, s, from ``info["episode_bench_s"]``), final true error, failures; 95 % bootstrap
+intervals.
 
 Shipped 3-D models (:data:`SHIPPED_3D`) carry claims measured here (:func:`write_claims_3d`,
 ``ctr-oct claim sac3d``); ``tests/test_claims.py`` replays their first episodes.
@@ -26,7 +28,8 @@ from ctr_oct_env.agents.config import HELD_OUT_SEED
 from ctr_oct_env.agents.export import CLAIM_EPISODES, write_meta
 from ctr_oct_env.agents.loading import MODELS_DIR, build_policy, resolve_policy
 from ctr_oct_env.agents.replay import model_env, record_check
-from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
+from ctr_oct_env.baselines.servos import SERVOS_3D, make_servo3d
+from ctr_oct_env.seeds import split_seeds
 from ctr_oct_env.stats import estimate
 
 ENV_ID = "CTROCT3D-Coords-v0"
@@ -34,8 +37,12 @@ SHIPPED_3D: dict[str, str] = {"sac3d": "sac_coords3d", "ppo3d": "ppo_coords3d",
                               "pixel3d": "sac_image3d"}
 # The 3-D servo at two gains of the Table-II-style rows (ctr-oct bench servo3d, ξ = 30 µm):
 # λ 0.3, the paper-like setting (success and iterations within the best row's intervals, less
-# bench time than λ 0.6), and λ 0.6, the fewest iterations and the highest success there.
-SERVO_3D_GAINS: dict[str, float] = {"servo3d": 0.3, "servo3d-fast": 0.6}
+# bench time than λ 0.6), and λ 0.6, the fewest iterations and the highest success there. Those
+# rows were read on test seeds; the tuned 3-D servo (servo3d-tuned, ctr-oct sweep servo3d on
+# tuning seeds) is compared with servo3d on validation seeds instead (--split validation).
+SERVO_3D_GAINS: dict[str, float] = {n: o["gain"] for n, o in SERVOS_3D.items()
+                                    if n in ("servo3d", "servo3d-fast")}  # fmt: skip
+SERVOS_3D_NAMES: tuple[str, ...] = tuple(SERVOS_3D)  # servo3d, servo3d-fast, servo3d-tuned
 CONDITIONS = ("nominal", "randomized")
 CHECK_EPISODES = 5
 
@@ -50,7 +57,7 @@ def env_config(condition: str) -> str:
 def available() -> list[str]:
     """The 3-D servo and the shipped 3-D models present in this checkout."""
     shipped = [n for n, d in SHIPPED_3D.items() if (MODELS_DIR / d / "model.zip").is_file()]
-    return list(SERVO_3D_GAINS) + shipped
+    return list(SERVOS_3D_NAMES) + shipped
 
 
 def _path(name: str) -> Path:
@@ -59,20 +66,26 @@ def _path(name: str) -> Path:
 
 def env_id_of(name: str) -> str:
     """The 3-D id whose observations the policy ``name`` reads."""
-    return ENV_ID if name in SERVO_3D_GAINS else resolve_policy(str(_path(name))).env_id
+    return ENV_ID if name in SERVOS_3D else resolve_policy(str(_path(name))).env_id
 
 
 def make_policy(name: str, env: gym.Env) -> tuple[Any, bool]:
     """(policy with an SB3 ``predict``, whether it is the servo) for ``name`` on ``env``."""
-    if name in SERVO_3D_GAINS:
-        return VisualServo3DPolicy.from_env(env, gain=SERVO_3D_GAINS[name]), True
+    if name in SERVOS_3D:
+        return make_servo3d(name, env), True
     return build_policy(resolve_policy(str(_path(name))), env), False
 
 
 def run_policy(name: str, env: gym.Env, seeds: list[int]) -> list[dict[str, Any]]:
     """One record per seed: success, steps, bench time, final error, reason, failure."""
-    out = []
     policy, is_servo = make_policy(name, env)
+    return run_episodes(policy, env, seeds, is_servo)
+
+
+def run_episodes(policy: Any, env: gym.Env, seeds: list[int], is_servo: bool = True
+                 ) -> list[dict[str, Any]]:
+    """:func:`run_policy` for a built policy (the servo is reset before each episode)."""
+    out = []
     for seed in seeds:
         if is_servo:
             policy.reset()
@@ -122,21 +135,24 @@ def check_policies(names: list[str], env_id: str = ENV_ID) -> None:
 
 
 def evaluate3d(policies: list[str] | None = None, episodes: int = 100,
-               conditions: tuple[str, ...] = CONDITIONS, env_id: str = ENV_ID) -> dict[str, Any]:
-    """Every policy × condition on the same seeds; records and summaries (each policy on the id
-    it observes; :func:`check_policies` refuses the rest first)."""
-    names = policies or available()
+               conditions: tuple[str, ...] = CONDITIONS, env_id: str = ENV_ID,
+               split: str = "test") -> dict[str, Any]:
+    """Every policy × condition on the same seeds (the first ``episodes`` of ``split``: test,
+    validation or tuning); records and summaries (each policy on the id it observes;
+    :func:`check_policies` refuses the rest first)."""
+    names = [n for p in policies for n in p.split(",") if n] if policies else available()
     check_policies(names, env_id)
     for condition in conditions:
         env_config(condition)  # an unknown condition fails before any episode
-    seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
+    seeds = split_seeds(split, episodes)
     results: dict[str, dict[str, list]] = {c: {} for c in conditions}
     for condition in conditions:
         for name in names:
             env = gym.make(env_id_of(name), config=env_config(condition))
             results[condition][name] = run_policy(name, env, seeds)
     summary = {c: {n: summarize(r) for n, r in results[c].items()} for c in conditions}
-    return {"policies": names, "episodes": episodes, "results": results, "summary": summary}
+    return {"policies": names, "episodes": episodes, "split": split, "seeds": seeds,
+            "results": results, "summary": summary}  # fmt: skip
 
 
 def write_claims_3d(model_dir: str | Path, episodes: int = CLAIM_EPISODES) -> dict[str, Any]:

@@ -18,13 +18,24 @@ iteration inside ξ, so below ξ it measures the size of the last step, not the 
   the number of episodes: a trial is scored after each ``episodes / rungs`` new tuning episodes
   and stopped early when it falls behind. The search starts from the paper's servo (λ = 0.1) and
   the same servo at λ = 0.3 and 1.0, so the best is at least as good as those on the tuning seeds.
+- **3-D servo** (``ctr-oct sweep servo3d``): the same for the 3-D servo
+  (:class:`~ctr_oct_env.baselines.servo3d.Servo3DConfig`: gain, adaptive-gain profile, probing
+  amplitude and series; the 3-D servo has no Broyden update) on ``CTROCT3D-Coords-v0`` tuning
+  episodes, scored by the 3-D evaluation's episode loop (:mod:`ctr_oct_env.agents.evaluate3d`:
+  success is "reached" with the true 3-D error within ξ, iterations include the probing moves).
+  The search starts from the named 3-D servos ``servo3d`` (λ = 0.3) and ``servo3d-fast``
+  (λ = 0.6) and the paper's λ = 0.1. Its best is frozen in ``configs/servo3d_tuned.yaml``
+  (``servo3d-tuned``), and chosen against ``servo3d`` on validation seeds by
+  ``ctr-oct evaluate --env CTROCT3D-Coords-v0 --policies servo3d servo3d-tuned --split
+  validation``.
 - **Agent** (``ctr-oct sweep ppo|sac|td3|sac-her``): one trial is one training run of the shipped
   config with sampled hyperparameters, by the training code of ``ctr-oct train``; ASHA's resource
   is training time: the model is evaluated on the same ``episodes`` tuning episodes after each
   ``timesteps / rungs`` steps.
 
 Output folder: ``best.yaml`` (the servo: ServoConfig overrides in the format of
-``configs/servo_tuned.yaml``; an agent: an rl-zoo3 config that ``ctr-oct train --config`` and
+``configs/servo_tuned.yaml``; the 3-D servo: Servo3DConfig overrides in the format of
+``configs/servo3d_tuned.yaml``; an agent: an rl-zoo3 config that ``ctr-oct train --config`` and
 ``python -m rl_zoo3.train -conf`` both read), ``trials.csv`` (every trial's parameters and last
 scores), ``sweep.json`` (the same, the settings and the wall-clock).
 """
@@ -48,7 +59,9 @@ from ctr_oct_env.agents.config import ALGOS, TUNING_SEED, TrainConfig, load_conf
 
 ITERATION_WEIGHT = 0.001  # objective: success rate − 0.001 × mean iterations of the successes
 SERVO = "servo"
-TARGETS: tuple[str, ...] = (SERVO, *ALGOS)
+SERVO3D = "servo3d"
+SERVO3D_ENV = "CTROCT3D-Coords-v0"
+TARGETS: tuple[str, ...] = (SERVO, SERVO3D, *ALGOS)
 METRIC = "objective"
 
 # Search spaces: name -> (kind, *arguments). Kinds: "log" (log-uniform low, high), "uniform",
@@ -68,6 +81,23 @@ PAPER_SERVO = {
     "probe_alpha3_rad": 0.02, "probe_rho_m": 50e-6, "probe_series": 2, "broyden": False,
 }  # fmt: skip
 SERVO_STARTS = [PAPER_SERVO, {**PAPER_SERVO, "gain": 0.3}, {**PAPER_SERVO, "gain": 1.0}]
+# The 3-D servo (Servo3DConfig): probing is a fraction of the action, no Broyden update
+SERVO3D_SPACE: dict[str, tuple[Any, ...]] = {
+    "gain": ("log", 0.05, 1.0),
+    "adaptive_gain": ("choice", [False, True]),
+    "adaptive_gain_ratio": ("uniform", 1.0, 10.0),
+    "gain_slope_per_um": ("log", 1e-3, 1e-1),
+    "probe_action": ("log", 0.1, 1.0),
+    "probe_series": ("choice", [1, 2, 3]),
+}
+SERVO3D_DEFAULTS = {
+    "gain": 0.3, "adaptive_gain": False, "adaptive_gain_ratio": 4.0, "gain_slope_per_um": 0.01,
+    "probe_action": 0.5, "probe_series": 1,
+}  # fmt: skip
+# servo3d (λ 0.3), servo3d-fast (λ 0.6), the paper's λ 0.1: the named 3-D servos' settings
+SERVO3D_STARTS = [SERVO3D_DEFAULTS, {**SERVO3D_DEFAULTS, "gain": 0.6},
+                  {**SERVO3D_DEFAULTS, "gain": 0.1}]  # fmt: skip
+SERVO_SPACES: dict[str, dict[str, tuple[Any, ...]]] = {SERVO: SERVO_SPACE, SERVO3D: SERVO3D_SPACE}
 _OFF_POLICY_SPACE: dict[str, tuple[Any, ...]] = {
     "learning_rate": ("log", 1e-4, 3e-3),
     "batch_size": ("choice", [64, 128, 256, 512]),
@@ -103,20 +133,34 @@ def objective(success_rate: float, iterations_mean: float) -> float:
 def score(outcomes: Sequence[Any], time_limit: int) -> dict[str, float]:
     """The trial metrics of a set of harness outcomes (iterations: time limit if none succeeded)."""
     recs = [o.record for o in outcomes if o.record is not None]
-    success = [r.success for r in recs] + [False] * (len(outcomes) - len(recs))
-    steps = [r.steps for r in recs if r.success]
-    finals = [r.final_error_um for r in recs]
+    raised = [o.error for o in outcomes if o.record is None]
+    return _metrics([(r.success, r.steps, r.final_error_um) for r in recs], raised, time_limit)
+
+
+def score3d(records: Sequence[Mapping[str, Any]], time_limit: int) -> dict[str, float]:
+    """:func:`score` of the 3-D evaluation's records (:func:`evaluate3d.run_episodes`)."""
+    return _metrics([(r["success"], r["steps"], r["final_error_um"]) for r in records], [],
+                    time_limit)  # fmt: skip
+
+
+def _metrics(recs: Sequence[tuple[bool, int, float]], raised: Sequence[str], time_limit: int
+             ) -> dict[str, float]:
+    """Objective and figures of (success, steps, final error µm) per episode; ``raised``: the
+    errors of the episodes that raised (counted as failures)."""
+    n = len(recs) + len(raised)
+    success = [bool(ok) for ok, _, _ in recs] + [False] * len(raised)
+    steps = [st for ok, st, _ in recs if ok]
+    finals = [fe for _, _, fe in recs]
     rate = float(np.mean(success)) if success else 0.0
     iterations = float(np.mean(steps)) if steps else float(time_limit)
-    raised = [o.error for o in outcomes if o.record is None]
-    if raised and len(raised) == len(outcomes):
+    if raised and len(raised) == n:
         raise RuntimeError(f"every episode raised, the first: {raised[0]}")
     return {
         METRIC: objective(rate, iterations),
         "success_rate": rate,
         "iterations_mean": iterations,
         "final_error_median_um": float(np.median(finals)) if finals else float("nan"),
-        "episodes": float(len(outcomes)),
+        "episodes": float(n),
         "raised": float(len(raised)),
     }
 
@@ -128,10 +172,11 @@ def _tune_space(space: Mapping[str, tuple[Any, ...]]) -> dict[str, Any]:
     return {name: kinds[kind](*args) for name, (kind, *args) in space.items()}
 
 
-def servo_config(params: Mapping[str, Any]) -> dict[str, Any]:
-    """A trial's parameters as ServoConfig overrides (plain Python types, YAML-ready)."""
+def servo_config(params: Mapping[str, Any], target: str = SERVO) -> dict[str, Any]:
+    """A trial's parameters as ServoConfig (``servo3d``: Servo3DConfig) overrides (plain Python
+    types, YAML-ready)."""
     out: dict[str, Any] = {}
-    for key in SERVO_SPACE:
+    for key in SERVO_SPACES[target]:
         value = params[key]
         out[key] = value.item() if hasattr(value, "item") else value
     return out
@@ -194,6 +239,25 @@ def servo_trial(params: dict[str, Any], context: Context) -> None:
         _report(score(outcomes, env.spec.max_episode_steps))
 
 
+def servo3d_trial(params: dict[str, Any], context: Context) -> None:
+    """One 3-D servo configuration on the 3-D tuning seeds, scored after each chunk."""
+    import gymnasium as gym
+
+    import ctr_oct_env  # noqa: F401  (registers the ids in this worker)
+    from ctr_oct_env.agents.evaluate3d import run_episodes
+    from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
+
+    env = gym.make(context.env_id)
+    task = env.unwrapped.config.task
+    policy = VisualServo3DPolicy.from_env(
+        env, tolerance_um=task.tolerance_um, **servo_config(params, SERVO3D)
+    )
+    records: list[dict[str, Any]] = []
+    for chunk in _chunks(context.episodes, context.rungs):
+        records += run_episodes(policy, env, chunk)
+        _report(score3d(records, env.spec.max_episode_steps))
+
+
 def frozen_normalizer(model: Any) -> Any:
     """A detached copy of a model's VecNormalize statistics, not updated (None without one)."""
     vn = model.get_vec_normalize_env()
@@ -252,12 +316,18 @@ class SweepResult:
     wall_clock_s: float
 
 
-def _check(target: str, env_id: str, trials: int, episodes: int, rungs: int) -> None:
+def _check(target: str, env_id: str, trials: int, episodes: int, rungs: int,
+           task: str | None = None) -> None:  # fmt: skip
     import ctr_oct_env
 
     if target not in TARGETS:
         raise ValueError(f"unknown sweep target {target!r}; choose from {list(TARGETS)}")
-    if env_id not in ctr_oct_env.ENV_IDS:
+    if target == SERVO3D:
+        if env_id != SERVO3D_ENV:
+            raise ValueError(f"the 3-D servo reads {SERVO3D_ENV} observations, not {env_id}")
+        if task is not None:
+            raise ValueError("--task: the 3-D task has no axis option (the servo3d target)")
+    elif env_id not in ctr_oct_env.ENV_IDS:
         raise ValueError(f"unknown env {env_id!r}; choose from {list(ctr_oct_env.ENV_IDS)}")
     if target == SERVO and env_id != "CTROCT-Coords-v0":
         raise ValueError(f"the servo reads CTROCT-Coords-v0 observations, not {env_id}")
@@ -269,7 +339,7 @@ def _check(target: str, env_id: str, trials: int, episodes: int, rungs: int) -> 
 
 def sweep(
     target: str,
-    env_id: str = "CTROCT-Coords-v0",
+    env_id: str | None = None,
     trials: int = 32,
     episodes: int = 100,
     rungs: int = 4,
@@ -281,9 +351,14 @@ def sweep(
     seed: int = 0,
     command: str = "ctr-oct sweep",
 ) -> SweepResult:
-    """Run the sweep on Ray Tune; write ``best.yaml``, ``trials.csv`` and ``sweep.json``."""
-    _check(target, env_id, trials, episodes, rungs)
-    base = None if target == SERVO else load_config(target, env_id, n_timesteps=timesteps)
+    """Run the sweep on Ray Tune; write ``best.yaml``, ``trials.csv`` and ``sweep.json``.
+
+    ``env_id`` None: the target's own (``CTROCT3D-Coords-v0`` for ``servo3d``, else
+    ``CTROCT-Coords-v0``)."""
+    env_id = env_id or (SERVO3D_ENV if target == SERVO3D else "CTROCT-Coords-v0")
+    _check(target, env_id, trials, episodes, rungs, task)
+    servo = target in SERVO_SPACES
+    base = None if servo else load_config(target, env_id, n_timesteps=timesteps)
     out_dir = Path(out or f"runs/sweep_{target}").resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     from ctr_oct_env.agents.distributed import start_ray
@@ -299,6 +374,8 @@ def sweep(
         )
         if target == SERVO:
             space, starts, trainable, per_trial = SERVO_SPACE, SERVO_STARTS, servo_trial, 1
+        elif target == SERVO3D:
+            space, starts, trainable, per_trial = SERVO3D_SPACE, SERVO3D_STARTS, servo3d_trial, 1
         else:
             space, starts, trainable = AGENT_SPACES[target], None, agent_trial
             per_trial = base.n_envs if base.vec_env == "subproc" else 1
@@ -371,7 +448,7 @@ def _best_yaml(
         f"iterations, over {best['episodes']:.0f} episodes.\n"
     )
     if base is None:
-        return head + yaml.safe_dump(servo_config(params), sort_keys=False)
+        return head + yaml.safe_dump(servo_config(params, target), sort_keys=False)
     base.hyperparameters = agent_hyperparameters(base, params)
     return head + base.to_zoo_yaml()
 

@@ -10,6 +10,17 @@ the paper's controller; the tolerance ξ and the protocol (task) always come fro
   amplitudes and series, Broyden on or off) chosen by ``ctr-oct sweep servo`` on tuning seeds
   (never the held-out ones) and frozen in the preset ``configs/servo_tuned.yaml``; its gain is
   part of it.
+
+The 3-D servos (:data:`SERVOS_3D`, :class:`~ctr_oct_env.baselines.servo3d.Servo3DConfig`
+overrides, run by ``ctr-oct evaluate --env CTROCT3D-Coords-v0``):
+
+- ``servo3d`` (λ = 0.3) and ``servo3d-fast`` (λ = 0.6), gains read off the Table-II-style rows
+  of ``ctr-oct bench servo3d``;
+- ``servo3d-tuned``: every parameter of the 3-D servo (gain, adaptive-gain profile, probing
+  amplitude and series) chosen by ``ctr-oct sweep servo3d`` on 3-D tuning seeds and frozen in
+  ``configs/servo3d_tuned.yaml``; it is compared with ``servo3d`` on validation seeds
+  (``ctr-oct evaluate --env CTROCT3D-Coords-v0 --policies servo3d servo3d-tuned --split
+  validation``), never on the test seeds.
 """
 
 from __future__ import annotations
@@ -18,23 +29,26 @@ from typing import Any
 
 import yaml
 
+from ctr_oct_env.baselines.servo3d import Servo3DConfig, VisualServo3DPolicy
 from ctr_oct_env.baselines.visual_servo import ServoConfig, VisualServoPolicy
 from ctr_oct_env.config import ConfigError, preset_text
 
 PAPER_GAIN = 0.1  # the paper's λ for the 2-D protocol (Table II, Section V.C)
 FROM_ENV = ("tolerance_um", "task")  # never frozen in a preset: the env's task decides them
 TUNED_PRESET = "servo_tuned.yaml"
+TUNED_3D_PRESET = "servo3d_tuned.yaml"
 
 
-def servo_preset(relative: str) -> dict[str, Any]:
-    """The ServoConfig overrides of a shipped servo preset (validated; ξ and task not allowed)."""
+def servo_preset(relative: str, model: type[ServoConfig] = ServoConfig) -> dict[str, Any]:
+    """The ``model`` (ServoConfig, or Servo3DConfig for a 3-D preset) overrides of a shipped
+    servo preset (validated; ξ and task not allowed)."""
     data = yaml.safe_load(preset_text(relative)) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"preset {relative}: expected a mapping of ServoConfig fields")
     fixed = sorted(set(data) & set(FROM_ENV))
     if fixed:
         raise ConfigError(f"preset {relative}: {fixed} come from the env, not from a servo preset")
-    ServoConfig(**data)  # unknown keys and bad values fail here, naming the field
+    model(**data)  # unknown keys and bad values fail here, naming the field
     return data
 
 
@@ -47,6 +61,11 @@ SERVOS: dict[str, dict[str, Any]] = {
 }
 # The paper's controller and its variants at a caller's gain (Table II's rows): not the tuned one
 GAIN_VARIANTS: tuple[str, ...] = tuple(n for n, o in SERVOS.items() if "gain" not in o)
+SERVOS_3D: dict[str, dict[str, Any]] = {
+    "servo3d": {"gain": 0.3},  # the paper-like row of ctr-oct bench servo3d
+    "servo3d-fast": {"gain": 0.6},  # its fewest-iterations row
+    "servo3d-tuned": servo_preset(TUNED_3D_PRESET, Servo3DConfig),
+}
 
 
 def make_servo(
@@ -69,3 +88,12 @@ def make_servo(
         task=task.task,
         **overrides,
     )
+
+
+def make_servo3d(name: str, env: Any) -> VisualServo3DPolicy:
+    """The 3-D servo ``name`` (:data:`SERVOS_3D`) for a ``CTROCT3D-Coords-v0`` env (ξ: the
+    env's)."""
+    if name not in SERVOS_3D:
+        raise ValueError(f"unknown 3-D servo {name!r}; choose from {list(SERVOS_3D)}")
+    task = env.unwrapped.config.task
+    return VisualServo3DPolicy.from_env(env, tolerance_um=task.tolerance_um, **SERVOS_3D[name])

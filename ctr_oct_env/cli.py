@@ -59,7 +59,8 @@ def _takes(what: str, duration: str) -> str:
 def _bench(args: argparse.Namespace) -> int:
     from ctr_oct_env import bench
 
-    print(bench.run(args.name, as_json=args.json, quick=args.quick, publish=args.publish))
+    print(bench.run(args.name, as_json=args.json, quick=args.quick, publish=args.publish,
+                    split=args.split))
     return 0
 
 
@@ -93,6 +94,9 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("name", choices=BENCHES, metavar="NAME", help="the measurement (see above)")
     p.add_argument("--json", action="store_true", help="print one JSON object of the figures")
     p.add_argument("--quick", action="store_true", help="fewer repetitions (smoke run)")
+    p.add_argument("--split", choices=("test", "validation", "tuning"), default=None,
+                   help="lost: the rates' seed range (default test, the published; validation "
+                   "confirms a threshold decision; its sweep always runs on tuning seeds)")
     _add_publish(p)
     p.set_defaults(handler=_bench)
 
@@ -292,16 +296,19 @@ def _evaluate3d(args: argparse.Namespace) -> int:
     from ctr_oct_env.evaluation import markdown_table
 
     unset = {"seeds": None, "task": None, "config": None, "tolerance_um": None, "publish": None,
-             "per_sample": False, "split": "test"}  # fmt: skip
+             "per_sample": False}  # fmt: skip
     given = [f"--{k.replace('_', '-')}" for k, v in unset.items() if getattr(args, k) != v]
     if given:
-        raise ValueError(f"the 3-D evaluation takes --policies, --episodes and --nominal-only "
-                         f"only (got {' '.join(given)}); publish with "
+        raise ValueError(f"the 3-D evaluation takes --policies, --episodes, --split and "
+                         f"--nominal-only only (got {' '.join(given)}); publish with "
                          "`ctr-oct bench eval3d --publish`")  # fmt: skip
     if args.episodes < 1:
         raise ValueError("--episodes must be at least 1")
     conditions = ("nominal",) if args.nominal_only else ("nominal", "randomized")
-    result = evaluate3d(args.policies, args.episodes, conditions, args.env)
+    result = evaluate3d(args.policies, args.episodes, conditions, args.env, split=args.split)
+    seeds = result["seeds"]
+    print(f"{args.split} seeds {seeds[0]}-{seeds[-1]}, {args.episodes} episodes per policy and "
+          "condition\n")  # fmt: skip
     for condition, summary in result["summary"].items():
         print(f"{condition}:\n\n{markdown_table(HEADER, table(summary))}")
     return 0
@@ -395,7 +402,8 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="run every policy on this env id "
         "(default: each policy's own: servo and Coords agents on CTROCT-Coords-v0); "
-        "CTROCT3D-Coords-v0 runs the 3-D protocol (servo3d, servo3d-fast, sac3d, ...)",
+        "CTROCT3D-Coords-v0 runs the 3-D protocol (servo3d, servo3d-fast, servo3d-tuned, "
+        "sac3d, ...)",
     )
     p.add_argument(
         "--policies",
@@ -642,7 +650,7 @@ def _add_benchmark(sub: argparse._SubParsersAction) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     from ctr_oct_env.agents.sweep import sweep
 
-    options = [("env", args.env if args.env != "CTROCT-Coords-v0" else None),
+    options = [("env", args.env if args.env not in (None, "CTROCT-Coords-v0") else None),
                ("trials", args.trials), ("episodes", args.episodes), ("rungs", args.rungs),
                ("timesteps", args.timesteps), ("task", args.task), ("seed", args.seed),
                ("cpus", args.cpus)]  # fmt: skip
@@ -686,13 +694,15 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         description=_takes(
             "Ray Tune with an Optuna search and ASHA early stopping, scored on tuning seeds "
             "(500000, ...; never the held-out ones). Writes best.yaml: an rl-zoo3 config (agents) "
-            "or the servo's parameters in the format of configs/servo_tuned.yaml.",
+            "or the servo's parameters in the format of configs/servo_tuned.yaml "
+            "(servo3d: configs/servo3d_tuned.yaml).",
             "tens of minutes (the servo) to hours (an agent: every trial trains) with the "
             "defaults on a 2-core machine",
         ),
     )
-    p.add_argument("target", choices=TARGETS, help="servo or an algorithm")
-    p.add_argument("--env", default="CTROCT-Coords-v0", help="env id (the servo: Coords only)")
+    p.add_argument("target", choices=TARGETS, help="servo, servo3d (the 3-D servo) or an algorithm")
+    p.add_argument("--env", default=None, help="env id (default: CTROCT-Coords-v0; servo: Coords "
+                   "only; servo3d: CTROCT3D-Coords-v0)")  # fmt: skip
     p.add_argument("--trials", type=int, default=32, help="Optuna samples")
     p.add_argument("--episodes", type=int, default=100, help="tuning episodes per score")
     p.add_argument("--rungs", type=int, default=4, help="ASHA rungs (scores per trial)")
@@ -758,6 +768,11 @@ def _bridge_run(args: argparse.Namespace) -> int:
         + (f"; {ep.error}" if ep.error else "")
     )
     print(f"iteration log: {log}" if ep.records else "no iteration log (no iteration)")
+    if args.bench_log and len(ep.records) > 1:
+        from ctr_oct_env.calibration import from_bridge_records, write_bench_log
+
+        bench = from_bridge_records(ep.records, config.sim.imaging.pixel_size_um)
+        print(f"bench log (docs/calibration.md): {write_bench_log(args.bench_log, bench)}")
     return 0 if ep.reason == "reached" else 1
 
 
@@ -808,6 +823,8 @@ def _add_bridge(sub: argparse._SubParsersAction) -> None:
     run.add_argument("--episode", type=int, default=0, help="episode number (default 0)")
     run.add_argument("--bind", default="127.0.0.1", help="controller address (default: 127.0.0.1)")
     run.add_argument("--log", default=None, help="per-iteration CSV (default: reports/bridge/)")
+    run.add_argument("--bench-log", default=None, metavar="PATH",
+                     help="also write the iterations as a bench log for ctr-oct calibrate")
     run.add_argument("--no-progress", action="store_true", help="no progress line")
     for q in (sim, run):
         q.add_argument("--config", default=None, help="env preset or YAML (default: the built-in)")
@@ -888,6 +905,66 @@ def _add_dataset(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=dataset)
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    from ctr_oct_env import calibration as cal
+    from ctr_oct_env.calibration.outputs import write_outputs
+    from ctr_oct_env.envs import EnvConfig
+
+    prior = EnvConfig.from_any(args.config)
+    if args.simulate:
+        truth = cal.perturbed_config(prior.sim)
+        log = cal.simulate_log(truth, args.iterations, seed=args.seed, lost_fraction=args.lost,
+                               outlier_fraction=args.outliers)  # fmt: skip
+        path = cal.write_bench_log(args.simulate, log, note="simulated by ctr-oct calibrate "
+                                   "--simulate from calibration.perturbed_config")  # fmt: skip
+        print(f"simulated log: {path} ({len(log)} iterations, {int(log.lost.sum())} lost)")
+        if args.log is None:
+            return 0
+    if args.log is None:
+        raise ValueError("give a LOG to fit, or --simulate OUT.csv to write a test log")
+    log = cal.read_log(args.log, prior.sim.imaging.pixel_size_um)
+    result = cal.fit_log(log, prior.sim, n_fit=args.fit_rows, loss=args.loss,
+                         f_scale_um=args.f_scale, say=print)  # fmt: skip
+    paths = write_outputs(result, prior, args.out, source=str(args.log))
+    print(result.report())
+    print(f"wrote {paths['calibrated']} (gym.make(id, config=...)), {paths['randomized']} "
+          f"and {paths['report']}")
+    return 0
+
+
+def _add_calibrate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "calibrate",
+        help="fit the simulator's robot, probe and stages to a bench log",
+        description=_takes(
+            "Fit the robot (precurvatures, transmissions, stiffness ratio, home offsets), the "
+            "probe pose and the stages' play to a bench log by robust least squares over the "
+            "compliant model (docs/calibration.md); writes an EnvConfig preset of the "
+            "calibrated bench and one with randomization ranges from the fit's uncertainty, "
+            "and prints the residuals, each parameter ± σ and what the log cannot identify. "
+            "--simulate OUT.csv writes a test log from a perturbed robot first.",
+            "about 15-30 s for a log of 300 iterations (--simulate: a second or two)",
+        ),
+    )
+    p.add_argument("log", nargs="?", default=None,
+                   help="bench log, plain CSV or bridge iteration log to fit")  # fmt: skip
+    p.add_argument("--out", default="reports/calibration", help="output folder")
+    p.add_argument("--config", default=None, help="prior: env preset or YAML (default: built-in)")
+    p.add_argument("--fit-rows", type=int, default=None,
+                   help="fit the first N rows, report the rest as held out (default: all)")
+    p.add_argument("--loss", default="soft_l1", choices=("soft_l1", "huber", "cauchy", "linear"),
+                   help="robust loss of scipy.optimize.least_squares")
+    p.add_argument("--f-scale", type=float, default=5.0, help="robust loss scale, µm")
+    p.add_argument("--simulate", default=None, metavar="OUT.csv",
+                   help="write a simulated bench log of a perturbed robot here")
+    p.add_argument("--iterations", type=int, default=400, help="--simulate: iterations")
+    p.add_argument("--seed", type=int, default=0, help="--simulate: random walk and noise seed")
+    p.add_argument("--lost", type=float, default=0.0, help="--simulate: fraction flagged lost")
+    p.add_argument("--outliers", type=float, default=0.0,
+                   help="--simulate: fraction of false matches (not flagged)")
+    p.set_defaults(handler=_calibrate)
+
+
 SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_bench,
     _add_render,
@@ -901,6 +978,7 @@ SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_sweep,
     _add_bridge,
     _add_dataset,
+    _add_calibrate,
 ]
 
 

@@ -61,7 +61,8 @@ def test_ctr_oct_evaluate_runs_the_3d_protocol_and_refuses_2d_options(capsys) ->
          "policy 'servo' observes CTROCT-Coords-v0, a 2-D id; the 3-D evaluation runs servo3d"),
         (["--env", "CTROCT3D-Goal-v0"],
          "policy 'servo3d' observes CTROCT3D-Coords-v0, not CTROCT3D-Goal-v0"),
-        (["--env", "CTROCT3D-Coords-v0", "--seeds", "3"], "takes --policies, --episodes and"),
+        (["--env", "CTROCT3D-Coords-v0", "--seeds", "3"],
+         "takes --policies, --episodes, --split and"),
     ],
 )  # fmt: skip
 def test_the_3d_evaluation_refuses_what_it_cannot_run_in_one_line(argv, message, capsys) -> None:

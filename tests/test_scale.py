@@ -135,6 +135,24 @@ def test_sweep_of_the_servo_writes_a_preset_the_registry_reads(ray_env, tmp_path
     assert all(t["episodes"] in (2, 4) for t in info["trials"])  # ASHA rungs of 2 episodes
 
 
+@pytest.mark.slow
+def test_sweep_of_the_3d_servo_writes_a_preset_the_3d_registry_reads(ray_env, tmp_path) -> None:
+    out = tmp_path / "sweep3d"
+    args = ["sweep", "servo3d", "--trials", "2", "--episodes", "2", "--rungs", "1", "--cpus", "1"]
+    done = _ctr_oct([*args, "--out", str(out)], ray_env, tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "best of 2 trials" in done.stdout
+    text = (out / "best.yaml").read_text()
+    assert "`ctr-oct sweep servo3d --trials 2 --episodes 2 --rungs 1 --seed 0 --cpus 1`" in text
+    from ctr_oct_env.baselines.servo3d import Servo3DConfig
+
+    Servo3DConfig(**yaml.safe_load(text))  # the format of configs/servo3d_tuned.yaml
+    info = json.loads((out / "sweep.json").read_text())
+    assert info["tuning_seeds"] == "500000-500001" and info["context"]["env_id"] == (
+        "CTROCT3D-Coords-v0"
+    )
+
+
 def _spec(tmp_path: Path, agents: list[dict], seeds: list[int]) -> Path:
     spec = {
         "name": "micro", "agents": agents, "seeds": seeds, "tasks": ["xy"], "episodes": 2,

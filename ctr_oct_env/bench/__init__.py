@@ -4,7 +4,10 @@ Each submodule ``NAME`` exposes ``measure(quick: bool) -> dict[str, float]`` ret
 named with their units (``compliant_warm_solves_per_s``, ``render_ms_median``) and
 ``describe(figures) -> str`` for the human-readable table, and may expose
 ``publish(figures) -> dict[str, str]``: Markdown fragments by result name, written to
-``docs/results/`` by ``ctr-oct bench NAME --publish`` (see :mod:`ctr_oct_env.publish`).
+``docs/results/`` by ``ctr-oct bench NAME --publish`` (see :mod:`ctr_oct_env.publish`). A
+module whose ``measure`` takes ``split`` (:data:`SPLIT_BENCHES`) runs on the seeds of a split
+(``ctr-oct bench NAME --split validation``: a decision's confirmation); only the test split
+publishes.
 
 Benchmarks sit above the simulator, beside the command line: they may run the servo or agents,
 and nothing in the simulator imports them.
@@ -13,6 +16,7 @@ and nothing in the simulator imports them.
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 import platform
 from pathlib import Path
@@ -21,7 +25,7 @@ from types import ModuleType
 from ctr_oct_env import publish as _publish
 
 BENCHES = ("kinematics", "imaging", "realism", "tracking", "lost", "env", "bridge", "stages",
-           "jointsets", "tracking3d", "env3d", "servo3d", "eval3d")
+           "jointsets", "tracking3d", "env3d", "servo3d", "eval3d", "calibration")
 
 
 def load(name: str) -> ModuleType:
@@ -30,17 +34,35 @@ def load(name: str) -> ModuleType:
     return importlib.import_module(f"ctr_oct_env.bench.{name}")
 
 
+SPLIT_BENCHES = ("lost",)  # their measure takes split (ctr_oct_env.seeds.SPLITS)
+
+
 def run(
-    name: str, as_json: bool = False, quick: bool = False, publish: str | Path | None = None
+    name: str,
+    as_json: bool = False,
+    quick: bool = False,
+    publish: str | Path | None = None,
+    split: str | None = None,
 ) -> str:
     """Run benchmark ``name`` and return its report (a JSON object when ``as_json``).
 
-    With ``publish`` (a folder), also write the module's result fragments there.
+    With ``publish`` (a folder), also write the module's result fragments there. ``split``
+    (tuning, validation, test; default: the module's own, test): the seeds of a module of
+    :data:`SPLIT_BENCHES`; publishing takes the test split only.
     """
     module = load(name)
     if publish is not None and not hasattr(module, "publish"):
         raise ValueError(f"benchmark {name!r} publishes no result fragments")
-    figures = module.measure(quick=quick)
+    kwargs = {}
+    if split is not None:
+        if "split" not in inspect.signature(module.measure).parameters:
+            raise ValueError(f"benchmark {name!r} takes no --split (those that do: "
+                             f"{', '.join(SPLIT_BENCHES)})")  # fmt: skip
+        if publish is not None and split != "test":
+            raise ValueError(f"--split {split} does not publish: published figures are "
+                             "measured on the test split")  # fmt: skip
+        kwargs["split"] = split
+    figures = module.measure(quick=quick, **kwargs)
     if publish is not None:
         command = f"ctr-oct bench {name}{' --quick' if quick else ''} --publish"
         for result, body in module.publish(figures).items():

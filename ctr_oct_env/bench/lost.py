@@ -1,8 +1,13 @@
 """``ctr-oct bench lost``: how often the tracker's lost flag is wrong, over many episodes.
 
 Every frame compares the tracker's output (``Measurement.track``) with the simulator's truth
-(``Measurement.tip_px``) on ``CTROCT-Coords-v0`` episodes of held-out-style seeds
-(1,000,000 + i), nominal and with domain randomization (``config="randomized"``):
+(``Measurement.tip_px``) on ``CTROCT-Coords-v0`` episodes, nominal and with domain
+randomization (``config="randomized"``). The rates are measured on the seeds of a split
+(``split``, ``ctr-oct bench lost --split``: test, 1,000,000 + i, the published figures, by
+default; validation, 2,000,000 + i, to confirm a threshold decision before publishing); the
+threshold sweep (one of the tracker's lost thresholds moved at a time, :data:`SWEEP`), which is
+where the thresholds are chosen, always runs on tuning seeds (500,000 + i), never on test seeds.
+Protocols:
 
 - ``servo``: the paper's visual servo (gain 0.1, ξ = 30 µm) runs the env's episode to its end;
 - ``random``: a persistent random walk of actions (a ← clip(0.8 a + 0.5 u), u uniform in
@@ -31,7 +36,7 @@ import ctr_oct_env  # noqa: F401  (registers the env ids)
 from ctr_oct_env.baselines import VisualServoPolicy
 from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.kinematics import KinematicsError
-from ctr_oct_env.seeds import HELD_OUT_SEED
+from ctr_oct_env.seeds import HELD_OUT_SEED, SPLITS, TUNING_SEED
 from ctr_oct_env.simulator import Measurement, Simulator
 from ctr_oct_env.tracking import TrackerConfig
 
@@ -39,7 +44,8 @@ __all__ = ["PROTOCOLS", "Frame", "describe", "episode", "measure", "publish", "s
 
 PROTOCOLS = ("servo", "random", "stress")
 CONFIGS = ("nominal", "randomized")
-SEED0 = HELD_OUT_SEED
+SEED0 = HELD_OUT_SEED  # the rates' seeds by default (the test split: the published figures)
+SWEEP_SEED0 = TUNING_SEED  # the threshold sweep's: thresholds are tuned on tuning seeds
 CORRECT_PX = 2.0
 WRONG_PX = 5.0
 STRESS_STEPS = 150
@@ -163,14 +169,18 @@ def summarize(episodes: list[list[Frame]]) -> dict[str, float]:
     return out
 
 
-def measure(quick: bool = False) -> dict[str, object]:
-    """Episodes per (protocol, config): 250 servo, 250 random, 100 stress (``quick``: 3 each)."""
+def measure(quick: bool = False, split: str = "test") -> dict[str, object]:
+    """Episodes per (protocol, config): 250 servo, 250 random, 100 stress (``quick``: 3 each),
+    on the seeds of ``split`` (test, validation or tuning); the threshold sweep on tuning seeds."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown seed split {split!r}; choose from {', '.join(SPLITS)}")
+    seed0 = SPLITS[split]
     counts = {"servo": 3, "random": 3, "stress": 3} if quick else \
         {"servo": 250, "random": 250, "stress": 100}
     rows = {}
     for protocol in PROTOCOLS:
         for config in CONFIGS:
-            episodes = [episode(protocol, config, SEED0 + i) for i in range(counts[protocol])]
+            episodes = [episode(protocol, config, seed0 + i) for i in range(counts[protocol])]
             rows[f"{protocol}/{config}"] = summarize(episodes)
     sweep = []
     n = {k: 3 for k in SWEEP_EPISODES} if quick else SWEEP_EPISODES
@@ -180,7 +190,7 @@ def measure(quick: bool = False) -> dict[str, object]:
     for name, value in variants:
         over = {} if name == "default" else {name: value}
         for protocol, count in n.items():
-            episodes = [episode(protocol, config, SEED0 + i, **over)
+            episodes = [episode(protocol, config, SWEEP_SEED0 + i, **over)
                         for config in CONFIGS for i in range(count)]
             sweep.append({"field": name, "value": value, "protocol": protocol,
                           **summarize(episodes)})
@@ -192,7 +202,8 @@ def measure(quick: bool = False) -> dict[str, object]:
         if key.endswith(("_min", "_min_um", "_max_px")):
             total[key] = pick((r[key] for r in env_rows if math.isfinite(r[key])),
                               default=math.nan)
-    return {"rows": rows, "env_total": total, "seed0": SEED0, "sweep": sweep}
+    return {"rows": rows, "env_total": total, "seed0": seed0, "split": split, "sweep": sweep,
+            "sweep_seed0": SWEEP_SEED0}  # fmt: skip
 
 
 def _rate(k: float, n: float) -> str:
@@ -250,7 +261,8 @@ def _sweep_table(f: dict) -> str:
     lines = [f"One threshold changed at a time (the others at their defaults: `lost_score` "
              f"{cfg.lost_score:g}, `min_peak_drop` {cfg.min_peak_drop:g}), on the first "
              + " and ".join(f"{n} {p}" for p, n in SWEEP_EPISODES.items())
-             + " episodes of each config.", "",
+             + f" episodes of each config, on tuning seeds {f.get('sweep_seed0', SWEEP_SEED0):,}"
+             " + i (the thresholds are chosen here, never on the test seeds).", "",
              "| threshold | value | protocol | false lost, frames | false lost, episodes | "
              "missed lost, frames | missed lost, episodes |",
              "| --- | ---: | --- | ---: | ---: | ---: | ---: |"]
