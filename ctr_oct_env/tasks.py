@@ -1,7 +1,10 @@
-"""The paper's positioning task: bring the tracked tip to a target picked in the B-scan.
+"""The positioning task: bring the tracked tip to a target, in the B-scan or in a volume.
 
-:class:`PositioningTask` owns the episode rules, and every consumer (the envs, the servo's
-Table II, the evaluation harness) uses them from here:
+:class:`PositioningTask` owns the episode rules of every id, over the axes of its config's
+``task``: ``"x"``, ``"y"``, ``"xy"`` (:class:`TaskConfig`, the paper's plane) or ``"xyz"``
+(:class:`Task3DConfig`, the volume of the 3-D ids); both configs share one set of rule and reward
+fields (:class:`TaskRules`). Every consumer (the envs, the servo's Table II, the evaluation
+harness, the bench bridge) uses the rules from here:
 
 - **starts and targets** (:meth:`~PositioningTask.sample`): drawn in the 2-DOF task space
   (α3, ρ) around home, kept only where the tip is in the field of view and in the imaged slab;
@@ -9,16 +12,19 @@ Table II, the evaluation harness) uses them from here:
   tracker (what the agent observes and is rewarded on) and from the simulator (what success is
   judged on);
 - **ends** (:meth:`~PositioningTask.end_reason`): ``"reached"`` when the *tracked* error is within
-  ξ, ``"lost"``, ``"out_of_field"``, or ``"kinematics:<why>"`` on a solver failure;
+  ξ, ``"lost"``, ``"out_of_field"`` (in a volume ``"out_of_volume"``: the tip left the field or
+  ± ``volume_half_um`` of the plane), or ``"kinematics:<why>"`` on a solver failure;
 - **failure** (:func:`is_failure`): lost, out of field and solver failures;
 - **reward** (:meth:`~PositioningTask.reward`): ``-w·e + bonus·[e ≤ ξ]`` on the tracked error,
   and ``-failure_penalty`` instead on a failing step, for every env id;
 - **success** (:meth:`~PositioningTask.is_success`): ended "reached" *and* the true error ≤ ξ.
 
-Three protocols (paper Section V): the target displaced along image X only (``"x"``), along
-image Y only (``"y"``), or anywhere in the plane (``"xy"``). In the 1-D protocols only the error
-along the tested axis counts, for the reward, for success and for the servo's stop test, as in
-Table II. Image X and Y have different pixel sizes (6.0 and 10.1 µm/px by default).
+Three protocols in the plane (paper Section V): the target displaced along image X only
+(``"x"``), along image Y only (``"y"``), or anywhere in the plane (``"xy"``); in the volume the
+target is a point anywhere (``"xyz"``), the error has a third axis, the plane's normal (µm).
+In the 1-D protocols only the error along the tested axis counts, for the reward, for success
+and for the servo's stop test, as in Table II. Image X and Y have different pixel sizes (6.0 and
+10.1 µm/px by default).
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from ctr_oct_env.config import StrictModel
+from ctr_oct_env.joints import PAPER_INPUTS, JointSet, JointSetConfig, tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
 
 if TYPE_CHECKING:
@@ -37,12 +44,12 @@ if TYPE_CHECKING:
     from ctr_oct_env.simulator import Measurement, Simulator
 
 TaskName = Literal["x", "y", "xy"]
-TASKS: tuple[TaskName, ...] = ("x", "y", "xy")
+TASKS: tuple[TaskName, ...] = ("x", "y", "xy")  # the plane's protocols; the volume's is "xyz"
 
 REACHED = "reached"
 LOST = "lost"
 OUT_OF_FIELD = "out_of_field"
-OUT_OF_VOLUME = "out_of_volume"  # the 3-D task (ctr_oct_env.tasks3d): the tip left the volume
+OUT_OF_VOLUME = "out_of_volume"  # the volume task ("xyz"): the tip left the volume
 SOLVER_FAILURE_PREFIX = "kinematics:"  # + KinematicsError.reason: "no_convergence", "snapping"
 
 
@@ -64,23 +71,19 @@ class NoStartFound(RuntimeError):
     """No start or target satisfied the task's rules within ``max_tries`` draws: the simulator
     (its probe pose, robot or sample) leaves too little of the workspace in view."""
 
-class TaskConfig(StrictModel):
-    """Start and target sampling, success tolerance and reward weights."""
+class TaskRules(StrictModel):
+    """The rules and reward weights every task shares (one definition for plane and volume)."""
 
-    task: TaskName = "xy"
     tolerance_um: float = Field(30.0, gt=0, description="success radius ξ, µm")
-    alpha3_range_rad: float = Field(0.35, gt=0, description="starts/targets: |α3 - home| ≤ this")
-    rho_range_m: float = Field(1.2e-3, gt=0, description="starts/targets: |ρ - home| ≤ this, m")
     min_target_distance_um: float = Field(150.0, ge=0, description="start-target distance, µm")
     field_margin_px: float = Field(40.0, ge=0, description="starts/targets this far from edges")
-    max_out_of_plane_m: float = Field(40e-6, gt=0, description="starts/targets |out-of-plane|")
     max_tries: int = Field(500, ge=1, description="rejection-sampling budget per draw")
     error_weight_per_um: float = Field(1e-3, gt=0, description="dense reward: -w * error_um")
     success_bonus: float = Field(10.0, ge=0)
     failure_penalty: float = Field(20.0, ge=0, description="reward of a failing step: -this")
 
     @model_validator(mode="after")
-    def _tolerance_below_distance(self) -> TaskConfig:
+    def _tolerance_below_distance(self) -> TaskRules:
         if self.min_target_distance_um and self.min_target_distance_um <= self.tolerance_um:
             raise ValueError(
                 f"min_target_distance_um ({self.min_target_distance_um}) must exceed "
@@ -90,8 +93,59 @@ class TaskConfig(StrictModel):
 
     @property
     def axis_mask(self) -> np.ndarray:
-        """Which image axes (X, Y) count in the error."""
-        return np.array([self.task != "y", self.task != "x"], dtype=bool)
+        """Which axes count in the error: image (X, Y), and the plane normal in a volume."""
+        task = self.task  # type: ignore[attr-defined]
+        if task == "xyz":
+            return np.ones(3, dtype=bool)
+        return np.array([task != "y", task != "x"], dtype=bool)
+
+
+class TaskConfig(TaskRules):
+    """The paper's task in the B-scan plane: the protocol, and starts and targets drawn in the
+    task space (α3, ρ2 = ρ3) around home."""
+
+    task: TaskName = "xy"
+    alpha3_range_rad: float = Field(0.35, gt=0, description="starts/targets: |α3 - home| ≤ this")
+    rho_range_m: float = Field(1.2e-3, gt=0, description="starts/targets: |ρ - home| ≤ this, m")
+    max_out_of_plane_m: float = Field(40e-6, gt=0, description="starts/targets |out-of-plane|")
+
+    def in_slab(self, z_m: float) -> bool:
+        """A start or target this far out of the plane (m) is allowed."""
+        return abs(z_m) <= self.max_out_of_plane_m
+
+
+class Task3DConfig(TaskRules):
+    """The task in the volume: a target point anywhere; starts and targets drawn in the actuated
+    inputs, each within the range that moves the tip ``tip_range_um`` at home (inputs with slow
+    tip motion get a wide range), within ``max_out_of_plane_um`` of the plane and with the fiber
+    end's axis ``surface_clearance_um`` above the sample surface (the simulator has no tissue
+    contact: a fiber pressed into a sample would deform it, and the renderer would draw the
+    fiber through it)."""
+
+    task: Literal["xyz"] = "xyz"
+    tip_range_um: float = Field(900.0, gt=0, description="input ranges: this tip motion at home")
+    max_rotary_range_rad: float = Field(0.35, gt=0, description="cap of an angle's range, rad")
+    max_linear_range_m: float = Field(15e-3, gt=0, description="cap of a translation's range, m")
+    max_out_of_plane_um: float = Field(200.0, gt=0, description="starts/targets |z|, µm")
+    volume_half_um: float = Field(400.0, gt=0, description="out_of_volume beyond this |z|, µm")
+    surface_clearance_um: float = Field(
+        170.0, ge=0,
+        description="starts/targets: the fiber end's axis this far above the sample surface "
+        "within ± this laterally, µm (the fiber's 120 µm radius plus 50 µm; 0 disables)",
+    )
+
+    @model_validator(mode="after")
+    def _slab_inside_volume(self) -> Task3DConfig:
+        if self.max_out_of_plane_um >= self.volume_half_um:
+            raise ValueError(
+                f"max_out_of_plane_um ({self.max_out_of_plane_um}) must be below "
+                f"volume_half_um ({self.volume_half_um}): starts would end at once"
+            )
+        return self
+
+    def in_slab(self, z_m: float) -> bool:
+        """A start or target this far out of the plane (m) is allowed."""
+        return abs(z_m) * 1e6 <= self.max_out_of_plane_um
 
 
 @dataclass(frozen=True)
@@ -123,22 +177,37 @@ def norm_um(error_um: np.ndarray) -> float:
 class PositioningTask:
     """The episode rules of one task configuration on one image geometry (see the module doc)."""
 
-    def __init__(self, config: TaskConfig, imaging: ImagingConfig) -> None:
+    def __init__(self, config: TaskConfig | Task3DConfig, imaging: ImagingConfig) -> None:
         self.config = config
+        self.volume = isinstance(config, Task3DConfig)
         self.height_px, self.width_px = imaging.shape
         self.pixel_size_um = np.asarray(imaging.pixel_size_um, dtype=np.float64)
+        # µm per unit of a point's coordinates: px, px (and m out of plane in a volume)
+        self.scale_um = np.append(self.pixel_size_um, 1e6) if self.volume else self.pixel_size_um
+        self._axes = len(self.scale_um)
         self._mask = config.axis_mask
 
-    # -- errors --
-    def error_um(self, xy_px: np.ndarray, target_px: np.ndarray) -> np.ndarray:
-        """``xy_px - target_px`` in µm, untested axis zeroed; batched over leading axes."""
-        diff = np.asarray(xy_px, dtype=np.float64)[..., :2] - np.asarray(target_px)[..., :2]
-        return diff * self.pixel_size_um * self._mask
+    @property
+    def rules(self) -> PositioningTask:
+        """The task itself (the 3-D task of earlier versions delegated its rules to a 2-D one)."""
+        return self
 
-    def errors(self, m: Measurement, target_px: np.ndarray) -> Errors:
+    # -- errors --
+    def error_um(self, point: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """``point - target`` in µm over the task's axes, untested axis zeroed; points are
+        [x_px, y_px] or [x_px, y_px, z_m]; batched over leading axes."""
+        n = self._axes
+        diff = np.asarray(point, dtype=np.float64)[..., :n] - np.asarray(target)[..., :n]
+        if self.volume:
+            return diff * self.scale_um
+        return diff * self.scale_um * self._mask
+
+    def errors(self, m: Measurement, target: np.ndarray) -> Errors:
         """Tracked and true errors of one measurement (one array operation for both)."""
+        if self.volume:
+            return Errors(self.error_um(m.tracked, target), self.error_um(m.tip, target))
         both = np.array([[m.track.x_px, m.track.y_px], [m.tip[0], m.tip[1]]])
-        e = (both - target_px[:2]) * self.pixel_size_um * self._mask
+        e = (both - target[:2]) * self.pixel_size_um * self._mask
         return Errors(e[0], e[1])
 
     # -- ends, failure, reward, success --
@@ -146,9 +215,16 @@ class PositioningTask:
         x, y = tip_px[0], tip_px[1]
         return bool(0.0 <= x < self.width_px and 0.0 <= y < self.height_px)
 
+    def in_volume(self, tip: np.ndarray) -> bool:
+        """In the field and within ± ``volume_half_um`` of the plane (a volume task's)."""
+        return bool(self.in_field(tip) and abs(tip[2]) * 1e6 <= self.config.volume_half_um)
+
     def end_reason(self, m: Measurement, errors: Errors) -> str | None:
         """Why the episode ends after measurement ``m`` (None: it goes on)."""
-        if not self.in_field(m.tip):
+        if self.volume:
+            if not self.in_volume(m.tip):
+                return OUT_OF_VOLUME
+        elif not self.in_field(m.tip):
             return OUT_OF_FIELD
         return self.tracked_end_reason(m.track.lost, errors.tracked_norm_um)
 
@@ -185,56 +261,91 @@ class PositioningTask:
         return reason == REACHED and errors.true_norm_um <= self.config.tolerance_um
 
     # -- starts and targets --
-    def sample(self, sim: Simulator, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Start joints with the tip in the field and the imaged slab; a reachable target (px).
+    def input_ranges(self, sim: Simulator, joints: JointSet) -> np.ndarray:
+        """Half-range (k,) of each input around home (rad or m): in the plane the config's
+        (α3, ρ) ranges; in a volume ``tip_range_um`` of tip motion at home, capped."""
+        cfg = self.config
+        if not self.volume:
+            return np.array([cfg.alpha3_range_rad, cfg.rho_range_m])
+        sim.kinematics.reset()
+        norms = np.linalg.norm(
+            tip_jacobian(lambda q: self.error_um(sim.tip(q), np.zeros(3)), joints,
+                         np.zeros(joints.k)), axis=0)  # fmt: skip
+        caps = np.where(joints.rotary, cfg.max_rotary_range_rad, cfg.max_linear_range_m)
+        return np.minimum(cfg.tip_range_um / np.maximum(norms, 1e-30), caps)
 
-        The target is the tip of another such configuration, moved along the protocol's axes
-        only, at least ``min_target_distance_um`` from the start.
+    def sample(self, sim: Simulator, rng: np.random.Generator, joints: JointSet | None = None,
+               half: np.ndarray | None = None, surface_px: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Start joints (6,) with the tip in view and a reachable target (image px, and m out of
+        plane in a volume).
+
+        The target is the tip of another such configuration, at least
+        ``min_target_distance_um`` from the start; in the plane moved along the protocol's axes
+        only (its inputs redrawn around home on the free axes). ``joints`` default to the
+        paper's (α3, ρ2 = ρ3), ``half`` to :meth:`input_ranges`; ``surface_px`` (W,): the
+        episode's sample surface row per column, for the volume's clearance test (None: none).
         """
         cfg = self.config
-        home = sim.robot.task_from_q(sim.robot.q_home)
-        start_task, start_tip = self._draw_valid(sim, rng, home, free=(True, True))
-        free = {"x": (False, True), "y": (True, False), "xy": (True, True)}[cfg.task]
+        if joints is None:
+            joints = JointSet(JointSetConfig(inputs=PAPER_INPUTS), sim.robot.q_home)
+        half = self.input_ranges(sim, joints) if half is None else half
+        home = np.zeros(joints.k)
+        start_u, start_tip, q_start = self._draw(sim, joints, rng, half, home, None, surface_px)
+        # the plane's 1-D protocols redraw the input of the tested axis only
+        free = {"x": (False, True), "y": (True, False)}.get(cfg.task)
         for _ in range(cfg.max_tries):
-            _, tip = self._draw_valid(sim, rng, start_task, free=free, center=home)
-            target = np.where(self._mask, tip[:2], start_tip[:2])
+            _, tip, _ = self._draw(sim, joints, rng, half, start_u, free, surface_px)
+            target = tip if self.volume else np.where(self._mask, tip[:2], start_tip[:2])
             if np.linalg.norm(self.error_um(start_tip, target)) >= cfg.min_target_distance_um:
-                return sim.robot.q_from_task(*start_task), target
+                return q_start, target
         raise NoStartFound(
             f"no target at >= {cfg.min_target_distance_um} µm found in {cfg.max_tries} draws; "
-            "widen task.alpha3_range_rad / task.rho_range_m or lower min_target_distance_um"
+            f"widen {self._ranges_named()} or lower task.min_target_distance_um"
         )
 
-    def _draw_valid(
-        self,
-        sim: Simulator,
-        rng: np.random.Generator,
-        base: np.ndarray,
-        free: tuple[bool, bool],
-        center: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Task joints (α3, ρ) drawn around ``center`` on the ``free`` axes (else ``base``)."""
+    def clear_of_surface(self, tip: np.ndarray, surface_px: np.ndarray | None) -> bool:
+        """Whether the tip [x_px, y_px, ...] is ``surface_clearance_um`` above the surface rows
+        ``surface_px`` (W,) over the columns within that distance of it (a volume task's)."""
+        clearance = getattr(self.config, "surface_clearance_um", 0.0)
+        if surface_px is None or clearance == 0.0:
+            return True
+        px_x, px_y = self.scale_um[:2]
+        x = round(float(tip[0]))
+        reach = int(np.ceil(clearance / px_x))
+        below = surface_px[max(x - reach, 0): x + reach + 1]
+        return bool(below.size == 0 or tip[1] + clearance / px_y <= below.min())
+
+    def _draw(self, sim: Simulator, joints: JointSet, rng: np.random.Generator, half: np.ndarray,
+              base: np.ndarray, free: tuple[bool, ...] | None, surface_px: np.ndarray | None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Inputs drawn around home (uniform within ``half``) on the ``free`` axes (None: all),
+        the others at ``base``, until the tip is in view: (inputs, tip, joints)."""
         cfg = self.config
-        center = base if center is None else center
-        half = np.array([cfg.alpha3_range_rad, cfg.rho_range_m])
         margin = cfg.field_margin_px
         for _ in range(cfg.max_tries):
-            task = np.where(free, center + rng.uniform(-half, half), base)
-            q = sim.robot.q_from_task(*task)
+            u = rng.uniform(-half, half)
+            if free is not None:
+                u = np.where(free, u, base)
+            q = joints.q(u)
             if not sim.robot.is_within_limits(q):
                 continue
             try:
                 sim.kinematics.reset()  # cold solves: sampling is not a continuation
-                tip = sim.tip_pixel(q)
+                tip = sim.tip(q)
             except KinematicsError:
                 continue
-            inside = (
-                margin <= tip[0] < self.width_px - margin
-                and margin <= tip[1] < self.height_px - margin
-            )
-            if inside and abs(tip[2]) <= cfg.max_out_of_plane_m:
-                return task, tip
+            inside = (margin <= tip[0] < self.width_px - margin
+                      and margin <= tip[1] < self.height_px - margin)  # fmt: skip
+            if inside and cfg.in_slab(tip[2]) and self.clear_of_surface(tip, surface_px):
+                return u, tip, q
         raise NoStartFound(
-            f"no configuration with the tip in the field found in {cfg.max_tries} draws; "
-            "check the probe pose or narrow task.alpha3_range_rad / task.rho_range_m"
+            f"no configuration with the tip in view found in {cfg.max_tries} draws; check the "
+            f"probe pose or narrow {self._ranges_named()}"
+            + (" or lower task.surface_clearance_um" if self.volume else "")
         )
+
+    def _ranges_named(self) -> str:
+        if self.volume:
+            return "task.tip_range_um"
+        return "task.alpha3_range_rad / task.rho_range_m"

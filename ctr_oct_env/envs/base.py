@@ -286,7 +286,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
                 self.sim = Simulator(
                     randomized_sim_config(cfg.sim, cfg.randomization, self.np_random)
                 )
-            return self.task.sample(self.sim, self.np_random)
+            return self.task.sample(self.sim, self.np_random, self.joints)
 
         return with_redraws(draw, cfg.randomization.enabled)
 

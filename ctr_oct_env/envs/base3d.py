@@ -2,7 +2,7 @@
 
 Subclasses (:mod:`ctr_oct_env.envs.coords3d`) say what the agent observes. The physics lives in
 :class:`~ctr_oct_env.simulator.Simulator` with a volume acquisition, the rules in
-:class:`~ctr_oct_env.tasks3d.PositioningTask3D`.
+:class:`~ctr_oct_env.tasks.PositioningTask` (axes ``"xyz"``).
 """
 
 from __future__ import annotations
@@ -25,8 +25,7 @@ from ctr_oct_env.oct.imager import Episode
 from ctr_oct_env.oct.volume import VolumeConfig
 from ctr_oct_env.randomization import RandomizationConfig, randomized_sim_config
 from ctr_oct_env.simulator import Measurement, SimConfig, Simulator
-from ctr_oct_env.tasks import Errors, solver_failure
-from ctr_oct_env.tasks3d import PositioningTask3D, Task3DConfig
+from ctr_oct_env.tasks import Errors, PositioningTask, Task3DConfig, solver_failure
 
 
 class Env3DConfig(StrictModel):
@@ -83,7 +82,7 @@ class Env3DConfig(StrictModel):
 ConfigLike = Env3DConfig | Mapping[str, Any] | str | Path | None
 
 
-def action_scale(sim: Simulator, joints: JointSet, task: PositioningTask3D, step_um: float
+def action_scale(sim: Simulator, joints: JointSet, task: PositioningTask, step_um: float
                  ) -> np.ndarray:
     """Input increment (k,) (rad or m) at |a| = 1: ``step_um`` of tip motion at home, capped by
     the stages' per-step velocity limit."""
@@ -106,7 +105,7 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
         self.config = cfg
         self.render_mode = render_mode
         self.sim = Simulator(cfg.sim)
-        self.task = PositioningTask3D(cfg.task, cfg.sim.imaging)
+        self.task = PositioningTask(cfg.task, cfg.sim.imaging)
         self.height_px, self.width_px = cfg.sim.imaging.shape
         joints = JointSet(cfg.joints, self.sim.robot.q_home)
         self.joints = joints.scaled(action_scale(self.sim, joints, self.task, cfg.max_step_um))
@@ -151,8 +150,8 @@ class CTROCT3DEnv(MeasuredStep, gym.Env):
                     randomized_sim_config(cfg.sim, cfg.randomization, self.np_random)
                 )
             episode = self.sim.new_episode(self.np_random)
-            q_start, target = self.task.sample(self.sim, self.joints, self.np_random, self._half,
-                                               episode.sample.surface_px)
+            q_start, target = self.task.sample(self.sim, self.np_random, self.joints,
+                                               self._half, episode.sample.surface_px)
             return episode, q_start, target
 
         return with_redraws(draw, cfg.randomization.enabled)

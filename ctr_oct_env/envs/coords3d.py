@@ -68,7 +68,7 @@ class Coords3DEnv(CTROCT3DEnv):
 
     ## Starting State
     Start and target drawn from ``self.np_random`` in the actuated inputs around home
-    (:class:`~ctr_oct_env.tasks3d.Task3DConfig`), the tip in the field and within
+    (:class:`~ctr_oct_env.tasks.Task3DConfig`), the tip in the field and within
     ``max_out_of_plane_um`` of the B-scan plane, the fiber ``surface_clearance_um`` above the
     episode's sample (no contact model), ≥ ``min_target_distance_um`` apart; the template is
     taken at the start, in the slice through the tip.
@@ -135,7 +135,7 @@ class Goal3DEnv(CTROCT3DEnv):
             failed = np.full(e.shape, bool(info.get("failure", False)))
         else:
             failed = np.array([bool(i.get("failure", False)) for i in info]).reshape(e.shape)
-        return self.task.rules.reward(e if e.ndim else float(e),
+        return self.task.reward(e if e.ndim else float(e),
                                       failed if e.ndim else bool(failed))
 
     def _reward(self, observation: Any, errors: Errors, reason: str | None) -> float:
