@@ -21,8 +21,9 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.envs.config import EnvConfig
-from ctr_oct_env.joints import JointSet
+from ctr_oct_env.joints import JointSet, tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
+from ctr_oct_env.oct.imager import Episode
 from ctr_oct_env.randomization import randomized_sim_config
 from ctr_oct_env.simulator import Measurement, Simulator
 from ctr_oct_env.tasks import Errors, NoStartFound, PositioningTask, is_failure, solver_failure
@@ -224,30 +225,44 @@ class MeasuredStep(abc.ABC):
 
 
 class CTROCTEnv(MeasuredStep, gym.Env):
-    """Base class of the OCT-guided CTR positioning envs (see the subclasses' docstrings)."""
+    """Base class of every OCT-guided CTR positioning env, plane or volume (see the subclasses'
+    docstrings). ``config_class`` is the id's config: :class:`EnvConfig` (the plane) or
+    :class:`~ctr_oct_env.envs.base3d.Env3DConfig` (the volume, ``sim.volume`` set)."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
     needs_full_frame: ClassVar[bool] = False  # the Image env observes the whole B-scan
+    config_class: ClassVar[type[Any]] = EnvConfig
 
     def __init__(
         self, config: ConfigLike = None, task: str | None = None, render_mode: str | None = None
     ) -> None:
-        cfg = EnvConfig.from_any(config)
+        cfg = self.config_class.from_any(config)
         if task is not None:
             cfg = cfg.replace(task=cfg.task.replace(task=task))
         self._check_render_mode(render_mode)
         self.config = cfg
         self.render_mode = render_mode
         self.sim = Simulator(cfg.sim)
+        self.volume = cfg.sim.volume is not None
         self.task = PositioningTask(cfg.task, cfg.sim.imaging)
-        self.joints = paper_joints(cfg)
         self.height_px, self.width_px = cfg.sim.imaging.shape
         self.pixel_size_um = cfg.sim.imaging.pixel_size_um
+        self.joints = self._scaled_joints()
+        self.scale = self.joints.scale  # each input's increment at |a| = 1 (rad or m)
+        self._half = self.task.input_ranges(self.sim, self.joints)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.joints.k,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
         self._trail: deque[np.ndarray] = deque(maxlen=max(cfg.trail_length, 1))
         self._latency = MeasurementDelay(cfg.latency_frames)
         self._last = None
+
+    def _scaled_joints(self) -> JointSet:
+        """The actuated inputs with their action scaling: the config's ``joints.step``, else
+        ``max_step_um`` of tip motion at home per input (the volume ids, :func:`action_scale`)."""
+        joints = JointSet(self.config.joints, self.sim.robot.q_home)
+        if joints.scale is not None:
+            return joints
+        return joints.scaled(action_scale(self.sim, joints, self.task, self.config.max_step_um))
 
     # -- what subclasses define --
     @abc.abstractmethod
@@ -263,58 +278,83 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
-        q_start, self.target_px = self._draw_episode()
+        episode, q_start, self.target = self._draw_episode()
         self._render_seed = int(self.np_random.integers(2**62))
         self._command = self.joints.u(q_start)
         self._trail.clear()
         self.steps = 0
         self.bench_s = 0.0
-        m = self._latency.reset(
-            self.sim.reset(q_start, self.np_random, full_frame=self.needs_full_frame)
-        )
-        errors = self.task.errors(m, self.target_px)
+        m = self._latency.reset(self.sim.reset(q_start, self.np_random, episode=episode,
+                                               full_frame=self.needs_full_frame))
+        errors = self.task.errors(m, self.target)
         obs = self._observe(m, errors)
         self._remember(m, errors, obs)
         return obs, self._info(m, errors, reason=None)
 
-    def _draw_episode(self) -> tuple[np.ndarray, np.ndarray]:
-        """The episode's simulator (randomized if on) and its start joints and target (px)."""
+    def _draw_episode(self) -> tuple[Episode | None, np.ndarray, np.ndarray]:
+        """The episode's simulator (randomized if on), start joints and target. In a volume the
+        sample is drawn first, since starts and targets must clear its surface; in the plane the
+        simulator draws it after the start (None here)."""
         cfg = self.config
 
-        def draw() -> tuple[np.ndarray, np.ndarray]:
+        def draw() -> tuple[Episode | None, np.ndarray, np.ndarray]:
             if cfg.randomization.enabled:
                 self.sim = Simulator(
                     randomized_sim_config(cfg.sim, cfg.randomization, self.np_random)
                 )
-            return self.task.sample(self.sim, self.np_random, self.joints)
+            episode = self.sim.new_episode(self.np_random) if self.volume else None
+            surface = None if episode is None else episode.sample.surface_px
+            q_start, target = self.task.sample(self.sim, self.np_random, self.joints,
+                                               self._half, surface)
+            return episode, q_start, target
 
         return with_redraws(draw, cfg.randomization.enabled)
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         q_target = self._joint_target(action)  # action → Δ inputs → commanded joints
-        try:  # actuators → kinematics → scene → B-scan → tracker
+        try:  # stages → kinematics → scene → B-scan or C-scan → tracker
             m = self.sim.move(q_target, self.np_random, full_frame=self.needs_full_frame)
         except KinematicsError as err:
             return self._failed_solve(solver_failure(err))
         return self._measured(m)
 
     def _goal(self) -> np.ndarray:
-        return self.target_px
+        return self.target
+
+    @property
+    def target_px(self) -> np.ndarray:
+        """The episode's target (the plane's: (x, y) px)."""
+        return self.target
 
     def render(self) -> np.ndarray | None:
+        """The B-scan (in a volume: the slice at the tracked depth) with the target (green
+        cross), the tracked tip and its trail."""
         if self.render_mode != "rgb_array" or self._last is None:
             return None
         m = self._last.measurement
-        frame = m.image if self.needs_full_frame else self.sim.frame(self._render_rng)
-        return draw_marks(frame, self._trail, self.target_px, m.track.lost)
+        if self.needs_full_frame:
+            frame = m.image
+        else:
+            frame = self.sim.frame(self._render_rng, z_m=m.track.z_m if self.volume else None)
+        return draw_marks(frame, self._trail, self.target, m.track.lost)
 
     # -- pieces of a step --
     def _info_extra(self, m: Measurement, errors: Errors) -> dict[str, Any]:
+        """The positions in ``info``: in the plane px (x, y) and the out-of-plane distance; in
+        a volume per-axis errors and points [x_px, y_px, z_m]."""
+        if self.volume:
+            return {
+                "error_xyz_um": errors.true_um.copy(),
+                "tracked_error_xyz_um": errors.tracked_um.copy(),
+                "tip": m.tip.copy(),
+                "tracked": m.tracked,
+                "target": self.target.copy(),
+            }
         return {
             "tip_px": m.tip[:2].copy(),
             "out_of_plane_um": float(m.tip[2] * 1e6),
             "tracked_px": m.tracked_px,
-            "target_px": self.target_px.copy(),
+            "target_px": self.target.copy(),
         }
 
     # -- episodes --
@@ -322,3 +362,15 @@ class CTROCTEnv(MeasuredStep, gym.Env):
     def _render_rng(self) -> np.random.Generator:
         """Noise for rendered frames: seeded by the episode, separate from the trajectory's."""
         return np.random.default_rng([self._render_seed, self.steps])
+
+
+def action_scale(sim: Simulator, joints: JointSet, task: PositioningTask, step_um: float
+                 ) -> np.ndarray:
+    """Input increment (k,) (rad or m) at |a| = 1: ``step_um`` of tip motion at home, capped by
+    the stages' per-step velocity limit."""
+    sim.kinematics.reset()
+    jac = tip_jacobian(lambda q: task.error_um(sim.tip(q), np.zeros(3)), joints,
+                       np.zeros(joints.k))
+    act = sim.config.actuators
+    cap = np.where(joints.rotary, act.max_rotary_step_rad, act.max_linear_step_m)
+    return np.minimum(step_um / np.maximum(np.linalg.norm(jac, axis=0), 1e-30), cap)

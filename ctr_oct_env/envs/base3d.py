@@ -1,4 +1,5 @@
-"""The Gymnasium layer of the 3-D task: config, episodes, one step, ends, info, rendering.
+"""The volume ids' config and base: the one env base (:class:`~ctr_oct_env.envs.base.CTROCTEnv`)
+on an :class:`Env3DConfig`.
 
 Subclasses (:mod:`ctr_oct_env.envs.coords3d`) say what the agent observes. The physics lives in
 :class:`~ctr_oct_env.simulator.Simulator` with a volume acquisition, the rules in
@@ -7,25 +8,19 @@ Subclasses (:mod:`ctr_oct_env.envs.coords3d`) say what the agent observes. The p
 
 from __future__ import annotations
 
-import abc
-from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar
 
-import gymnasium as gym
-import numpy as np
 from pydantic import Field, model_validator
 
 from ctr_oct_env.config import StrictModel
-from ctr_oct_env.envs.base import MeasuredStep, MeasurementDelay, draw_marks, with_redraws
-from ctr_oct_env.joints import JointSet, JointSetConfig, tip_jacobian
-from ctr_oct_env.kinematics import KinematicsError
-from ctr_oct_env.oct.imager import Episode
+from ctr_oct_env.envs.base import CTROCTEnv, action_scale  # noqa: F401 (action_scale re-exported)
+from ctr_oct_env.joints import JointSetConfig
 from ctr_oct_env.oct.volume import VolumeConfig
-from ctr_oct_env.randomization import RandomizationConfig, randomized_sim_config
-from ctr_oct_env.simulator import Measurement, SimConfig, Simulator
-from ctr_oct_env.tasks import Errors, PositioningTask, Task3DConfig, solver_failure
+from ctr_oct_env.randomization import RandomizationConfig
+from ctr_oct_env.simulator import SimConfig
+from ctr_oct_env.tasks import Task3DConfig
 
 
 class Env3DConfig(StrictModel):
@@ -82,107 +77,12 @@ class Env3DConfig(StrictModel):
 ConfigLike = Env3DConfig | Mapping[str, Any] | str | Path | None
 
 
-def action_scale(sim: Simulator, joints: JointSet, task: PositioningTask, step_um: float
-                 ) -> np.ndarray:
-    """Input increment (k,) (rad or m) at |a| = 1: ``step_um`` of tip motion at home, capped by
-    the stages' per-step velocity limit."""
-    sim.kinematics.reset()
-    jac = tip_jacobian(lambda q: task.error_um(sim.tip(q), np.zeros(3)), joints,
-                       np.zeros(joints.k))
-    act = sim.config.actuators
-    cap = np.where(joints.rotary, act.max_rotary_step_rad, act.max_linear_step_m)
-    return np.minimum(step_um / np.maximum(np.linalg.norm(jac, axis=0), 1e-30), cap)
+class CTROCT3DEnv(CTROCTEnv):
+    """Base class of the volume ids (see :class:`~ctr_oct_env.envs.coords3d.Coords3DEnv`): the
+    one env base on an :class:`Env3DConfig` (no ``task`` argument: the volume's axes are
+    ``"xyz"``)."""
 
-
-class CTROCT3DEnv(MeasuredStep, gym.Env):
-    """Base class of the 3-D envs (see :class:`~ctr_oct_env.envs.coords3d.Coords3DEnv`)."""
-
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
+    config_class: ClassVar[type[Any]] = Env3DConfig
 
     def __init__(self, config: ConfigLike = None, render_mode: str | None = None) -> None:
-        cfg = Env3DConfig.from_any(config)
-        self._check_render_mode(render_mode)
-        self.config = cfg
-        self.render_mode = render_mode
-        self.sim = Simulator(cfg.sim)
-        self.task = PositioningTask(cfg.task, cfg.sim.imaging)
-        self.height_px, self.width_px = cfg.sim.imaging.shape
-        joints = JointSet(cfg.joints, self.sim.robot.q_home)
-        self.joints = joints.scaled(action_scale(self.sim, joints, self.task, cfg.max_step_um))
-        self.scale = self.joints.scale
-        self._half = self.task.input_ranges(self.sim, self.joints)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.joints.k,),
-                                           dtype=np.float32)
-        self.observation_space = self._make_observation_space()
-        self._trail: deque[np.ndarray] = deque(maxlen=max(cfg.trail_length, 1))
-        self._latency = MeasurementDelay(cfg.latency_frames)
-        self._last = None
-
-    @abc.abstractmethod
-    def _make_observation_space(self) -> gym.spaces.Space: ...
-
-    @abc.abstractmethod
-    def _observe(self, m: Measurement, errors: Errors) -> Any: ...
-
-    # -- Gymnasium API --
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[Any, dict[str, Any]]:
-        super().reset(seed=seed)
-        episode, q_start, self.target = self._draw_episode()
-        self._render_seed = int(self.np_random.integers(2**62))
-        self._command = self.joints.u(q_start)
-        self._trail.clear()
-        self.steps = 0
-        self.bench_s = 0.0
-        m = self._latency.reset(self.sim.reset(q_start, self.np_random, episode=episode))
-        errors = self.task.errors(m, self.target)
-        obs = self._observe(m, errors)
-        self._remember(m, errors, obs)
-        return obs, self._info(m, errors, None)
-
-    def _draw_episode(self) -> tuple[Episode, np.ndarray, np.ndarray]:
-        """The episode's simulator (randomized if on), sample, start joints and target."""
-        cfg = self.config
-
-        def draw() -> tuple[Episode, np.ndarray, np.ndarray]:
-            if cfg.randomization.enabled:
-                self.sim = Simulator(
-                    randomized_sim_config(cfg.sim, cfg.randomization, self.np_random)
-                )
-            episode = self.sim.new_episode(self.np_random)
-            q_start, target = self.task.sample(self.sim, self.np_random, self.joints,
-                                               self._half, episode.sample.surface_px)
-            return episode, q_start, target
-
-        return with_redraws(draw, cfg.randomization.enabled)
-
-    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        q_target = self._joint_target(action)  # action → Δ inputs → commanded joints
-        try:  # stages → kinematics → scene → C-scan stack → 3-D tracker
-            m = self.sim.move(q_target, self.np_random)
-        except KinematicsError as err:
-            return self._failed_solve(solver_failure(err))
-        return self._measured(m)
-
-    def render(self) -> np.ndarray | None:
-        """The B-scan slice at the tracked depth, target (green), tracked tip and trail."""
-        if self.render_mode != "rgb_array" or self._last is None:
-            return None
-        m = self._last.measurement
-        rng = np.random.default_rng([self._render_seed, self.steps])
-        frame = self.sim.frame(rng, z_m=m.track.z_m)
-        return draw_marks(frame, self._trail, self.target, m.track.lost)
-
-    # -- pieces --
-    def _goal(self) -> np.ndarray:
-        return self.target
-
-    def _info_extra(self, m: Measurement, errors: Errors) -> dict[str, Any]:
-        """Per-axis errors and points [x_px, y_px, z_m]."""
-        return {
-            "error_xyz_um": errors.true_um.copy(),
-            "tracked_error_xyz_um": errors.tracked_um.copy(),
-            "tip": m.tip.copy(),
-            "tracked": m.tracked,
-            "target": self.target.copy(),
-        }
+        super().__init__(config, render_mode=render_mode)
