@@ -23,7 +23,6 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-import ctr_oct_env
 from ctr_oct_env import evaluation, publish
 from ctr_oct_env.agents.loading import (
     DEFAULT_POLICIES,
@@ -35,6 +34,7 @@ from ctr_oct_env.agents.loading import (
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import Outcome
 from ctr_oct_env.oct import SAMPLE_PRESETS
+from ctr_oct_env.registration import PLANE_IDS
 from ctr_oct_env.seeds import split_seeds
 
 BASELINES: tuple[str, ...] = ("servo", "servo-tuned")  # the paper's servo and the tuned one
@@ -67,8 +67,8 @@ def env_config(base: Any, condition: str) -> EnvConfig:
 
 
 def make_env(env_id: str, config: EnvConfig, task: str | None) -> gym.Env:
-    if env_id not in ctr_oct_env.ENV_IDS:
-        raise ValueError(f"unknown env {env_id!r}; choose from {list(ctr_oct_env.ENV_IDS)}")
+    if env_id not in PLANE_IDS:
+        raise ValueError(f"unknown env {env_id!r}; choose from {list(PLANE_IDS)}")
     return gym.make(env_id, config=config, task=task)
 
 
@@ -131,8 +131,8 @@ def evaluate(
     if tolerance_um is not None:
         base = EnvConfig.from_any(config)
         config = base.replace(task=base.task.replace(tolerance_um=tolerance_um))
-    if env_id is not None and env_id not in ctr_oct_env.ENV_IDS:
-        raise ValueError(f"unknown env {env_id!r}; choose from {list(ctr_oct_env.ENV_IDS)}")
+    if env_id is not None and env_id not in PLANE_IDS:
+        raise ValueError(f"unknown env {env_id!r}; choose from {list(PLANE_IDS)}")
     for cond in conditions:  # a clear error before any episode
         env_config(config, cond)
     if episodes < 1 and not seeds:

@@ -29,6 +29,7 @@ from ctr_oct_env.agents.export import CLAIM_EPISODES, write_meta
 from ctr_oct_env.agents.loading import MODELS_DIR, build_policy, resolve_policy
 from ctr_oct_env.agents.replay import model_env, record_check
 from ctr_oct_env.baselines.servos import SERVOS_3D, make_servo3d
+from ctr_oct_env.registration import family
 from ctr_oct_env.seeds import split_seeds
 from ctr_oct_env.stats import estimate
 
@@ -118,20 +119,25 @@ def check_policies(names: list[str], env_id: str = ENV_ID) -> None:
     """Refuse, naming what is allowed, a policy that reads no 3-D id's observations, or (for an
     ``env_id`` other than the default protocol's, where each policy runs on the id it observes)
     one that does not read ``env_id``'s."""
-    from ctr_oct_env.registration import ENV3D_IDS
+    from ctr_oct_env.registration import VOLUME_IDS
 
-    if env_id not in ENV3D_IDS:
-        raise ValueError(f"{env_id} is not a 3-D id; the 3-D ids: {', '.join(ENV3D_IDS)}")
+    if env_id not in VOLUME_IDS:
+        raise ValueError(f"{env_id} is not a 3-D id; the 3-D ids: {', '.join(VOLUME_IDS)}")
     for name in names:
         observed = env_id_of(name)
-        if observed not in ENV3D_IDS:
+        if observed not in VOLUME_IDS:
             raise ValueError(
                 f"policy {name!r} observes {observed}, a 2-D id; the 3-D evaluation runs "
                 f"{', '.join(available())} or a model folder of a 3-D id"
             )
-        if env_id != ENV_ID and observed != env_id:
+        if family(env_id) != family(ENV_ID) and family(observed) != family(env_id):
             raise ValueError(f"policy {name!r} observes {observed}, not {env_id}: give "
                              f"--policies that observe {env_id}")  # fmt: skip
+
+
+def at_version(observed: str, env_id: str) -> str:
+    """The id a policy observing ``observed`` runs on: its own family at ``env_id``'s version."""
+    return f"{family(observed)}-v{env_id.rpartition('-v')[2]}"
 
 
 def evaluate3d(policies: list[str] | None = None, episodes: int = 100,
@@ -148,7 +154,7 @@ def evaluate3d(policies: list[str] | None = None, episodes: int = 100,
     results: dict[str, dict[str, list]] = {c: {} for c in conditions}
     for condition in conditions:
         for name in names:
-            env = gym.make(env_id_of(name), config=env_config(condition))
+            env = gym.make(at_version(env_id_of(name), env_id), config=env_config(condition))
             results[condition][name] = run_policy(name, env, seeds)
     summary = {c: {n: summarize(r) for n, r in results[c].items()} for c in conditions}
     return {"policies": names, "episodes": episodes, "split": split, "seeds": seeds,

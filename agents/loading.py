@@ -29,6 +29,7 @@ import yaml
 import ctr_oct_env
 from ctr_oct_env.agents.algos import ALGO_CLASSES, checkpoint_sibling
 from ctr_oct_env.baselines.servos import SERVOS, make_servo
+from ctr_oct_env.registration import family
 
 MODELS_DIR = Path(ctr_oct_env.__file__).resolve().parent / "models"
 SHIPPED: dict[str, str] = {"ppo": "ppo_coords", "sac": "sac_coords", "pixel": "ppo_image"}
@@ -223,7 +224,7 @@ def build_policy(spec: PolicySpec, env: gym.Env) -> Any:
     """The policy object for ``env`` (raises ValueError if it cannot read its observations)."""
     env_id = env.spec.id if env.spec is not None else "?"
     if spec.kind == "servo":
-        if env_id != SERVO_ENV:
+        if family(env_id) != family(SERVO_ENV):  # any version of the Coords id
             raise ValueError(f"policy {spec.name!r} needs {SERVO_ENV} observations, not {env_id}")
         return make_servo(spec.name, env)
     import stable_baselines3 as sb3

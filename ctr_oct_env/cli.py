@@ -256,7 +256,7 @@ def _train(args: argparse.Namespace) -> int:
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
     from ctr_oct_env.agents.config import ALGOS, VEC_ENVS
-    from ctr_oct_env.registration import ENV3D_IDS, ENV_IDS
+    from ctr_oct_env.registration import PLANE_IDS, VOLUME_IDS
 
     p = sub.add_parser(
         "train",
@@ -271,8 +271,8 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--algo", required=True, choices=ALGOS, help="the algorithm (required)")
-    p.add_argument("--env", default="CTROCT-Coords-v0", choices=ENV_IDS + ENV3D_IDS,
-                   metavar="ENV", help=f"env id: {', '.join(ENV_IDS + ENV3D_IDS)}")  # fmt: skip
+    p.add_argument("--env", default="CTROCT-Coords-v0", choices=PLANE_IDS + VOLUME_IDS,
+                   metavar="ENV", help=f"env id: {', '.join(PLANE_IDS + VOLUME_IDS)}")  # fmt: skip
     p.add_argument("--config", default=None, help="YAML (default: configs/agents/ALGO_ENV.yaml)")
     p.add_argument("--seed", type=int, default=None, help="overrides the config's seed")
     p.add_argument("--timesteps", type=int, default=None, help="overrides n_timesteps")

@@ -2,7 +2,9 @@
 
 The fingerprint of an id is a hash of a short fixed rollout on its default config: from each of
 :data:`ROLLOUT_SEEDS`, :data:`ROLLOUT_STEPS` steps of a fixed action sequence (a new episode
-from the next seed when one ends), and of every reset and step the observation, the reward, the
+from the next seed when one ends), from env version 1 on also :data:`EXIT_STEPS` of a steady
+push from the first seed (so that the ends of a tip leaving the field are part of it), and of
+every reset and step the observation, the reward, the
 ends and the true and tracked errors. Values are rounded before hashing (errors to 1e-3 µm,
 coordinates to 1e-4, rewards to 1e-6, an image by its mean to 1e-3 of a grey level) so that the
 last-bit differences between CPUs leave it unchanged, while a change of behaviour a user could
@@ -26,6 +28,7 @@ import numpy as np
 
 ROLLOUT_SEEDS = (0, 1)
 ROLLOUT_STEPS = 12
+EXIT_STEPS = 40  # from env version 1 on: a steady push, until the episode ends
 RECORDED = Path(__file__).with_name("fingerprints.json")
 
 
@@ -54,8 +57,11 @@ def rollout(env_id: str, **make_kwargs: Any) -> list[list[Any]]:
     env = gym.make(env_id, **make_kwargs)
     k = env.action_space.shape[0]
     actions = np.random.default_rng(0).uniform(-1.0, 1.0, (ROLLOUT_STEPS, k)).astype(np.float32)
+    episodes = [(seed, actions) for seed in ROLLOUT_SEEDS]
+    if env.unwrapped.version >= 1:  # and a steady push out of the field: the ends are seen too
+        episodes.append((ROLLOUT_SEEDS[0], np.ones((EXIT_STEPS, k), dtype=np.float32)))
     records = []
-    for seed in ROLLOUT_SEEDS:
+    for seed, actions in episodes:
         obs, info = env.reset(seed=seed)
         records.append(_record(obs, info))
         for action in actions:
@@ -75,9 +81,10 @@ def fingerprint(env_id: str) -> str:
 
 def fingerprints(env_ids: tuple[str, ...] | None = None) -> dict[str, str]:
     """The fingerprint of every registered id (or of ``env_ids``), computed once a process."""
-    from ctr_oct_env.registration import ENV3D_IDS, ENV_IDS
+    from ctr_oct_env.registration import ENV3D_IDS, ENV3D_IDS_V1, ENV_IDS, ENV_IDS_V1
 
-    return {env_id: _cached(env_id) for env_id in env_ids or (*ENV_IDS, *ENV3D_IDS)}
+    ids = env_ids or (*ENV_IDS, *ENV3D_IDS, *ENV_IDS_V1, *ENV3D_IDS_V1)
+    return {env_id: _cached(env_id) for env_id in ids}
 
 
 @functools.cache

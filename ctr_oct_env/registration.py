@@ -30,18 +30,27 @@ _VECTOR_ENTRY_POINTS.update({
 ENV3D_IDS: tuple[str, ...] = tuple(_ENTRY_POINTS_3D)
 
 
+# -v1 (CHANGELOG.md): the same envs with the behaviour of env version 1 (ctr_oct_env.envs.base
+# .versioned): only what a bench can see ends an episode, and the 3-D start's depth is searched
+ENV_IDS_V1: tuple[str, ...] = tuple(i.replace("-v0", "-v1") for i in ENV_IDS)
+ENV3D_IDS_V1: tuple[str, ...] = tuple(i.replace("-v0", "-v1") for i in ENV3D_IDS)
+PLANE_IDS: tuple[str, ...] = (*ENV_IDS_V1, *ENV_IDS)  # every version of the 2-D ids, newest first
+VOLUME_IDS: tuple[str, ...] = (*ENV3D_IDS_V1, *ENV3D_IDS)
+
+
+def family(env_id: str) -> str:
+    """The id without its version (``CTROCT-Coords-v1`` → ``CTROCT-Coords``): the envs of one
+    family observe and act alike, so a policy of one version runs on the others."""
+    name, _, version = env_id.rpartition("-v")
+    return name if version.isdigit() else env_id
+
+
 def register_envs() -> None:
-    """Register every id with Gymnasium (idempotent)."""
-    for env_id, entry_point in _ENTRY_POINTS.items():
-        if env_id not in gym.registry:
-            gym.register(
-                env_id,
-                entry_point=entry_point,
-                vector_entry_point=_VECTOR_ENTRY_POINTS[env_id],
-                max_episode_steps=MAX_EPISODE_STEPS,
-            )
-    for env_id, entry_point in _ENTRY_POINTS_3D.items():
-        if env_id not in gym.registry:
-            gym.register(env_id, entry_point=entry_point,
-                         vector_entry_point=_VECTOR_ENTRY_POINTS[env_id],
-                         max_episode_steps=MAX_EPISODE_STEPS)
+    """Register every id with Gymnasium (idempotent): each env at version 0 and 1."""
+    for env_id, entry_point in {**_ENTRY_POINTS, **_ENTRY_POINTS_3D}.items():
+        for version in (0, 1):
+            name = env_id.replace("-v0", f"-v{version}")
+            if name not in gym.registry:
+                gym.register(name, entry_point=entry_point,
+                             vector_entry_point=_VECTOR_ENTRY_POINTS[env_id],
+                             max_episode_steps=MAX_EPISODE_STEPS, kwargs={"version": version})

@@ -15,7 +15,7 @@ joined by the scene (the fiber pose). ``reset`` and ``move`` run both; the bench
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -38,7 +38,7 @@ from ctr_oct_env.oct import (
 )
 from ctr_oct_env.oct.volume import VolumeConfig, VolumeImager
 from ctr_oct_env.tracking import NCCTracker, TrackerConfig
-from ctr_oct_env.tracking3d import VolumeTracker
+from ctr_oct_env.tracking3d import VolumeTracker, depth_from_search
 
 # Finite-difference steps for the probe's default orientation (small against the field).
 _FD_ALPHA_RAD = 1e-3
@@ -177,6 +177,7 @@ class Simulator:
         self.volume_tracker = None if vol is None else VolumeTracker(self.tracker, vol)
         self.episode: Episode | None = None
         self.state: SceneState | None = None
+        self.search_s = 0.0  # bench time of the start's search C-scan (volume, search_start), s
         sp = self.config.speeds
         self._speeds = np.tile([sp.rotary_rad_per_s, sp.linear_m_per_s], self.robot.n_tubes)
         self._q_last = self.robot.q_home
@@ -210,7 +211,10 @@ class Simulator:
             act = self.actuators
             return self._measure(act.q_actual, act.q_commanded, False, 0.0, rng, full_frame)
         q = np.asarray(q_start, dtype=np.float64).copy()
-        return self._measure(q, q.copy(), False, 0.0, rng, full_frame)
+        m = self._measure(q, q.copy(), False, 0.0, rng, full_frame)
+        if not self.search_s:
+            return m
+        return replace(m, imaging_s=m.imaging_s + self.search_s)  # the search is charged too
 
     def move(
         self, q_target: np.ndarray, rng: np.random.Generator, full_frame: bool = False
@@ -268,8 +272,17 @@ class Simulator:
             region = self.imager.render(self.episode, state, rng, roi=roi)
             self.tracker.reset(region, roi[:2], tip[:2])
             return
+        found, self.search_s = True, 0.0
+        if self.config.volume.search_start:  # the depth from a search C-scan, not the truth
+            offsets = self.config.volume.search_offsets_m
+            regions = [self.imager.render(self.episode, self.volume.slice_scene(state, float(z)),
+                                          rng, roi) for z in offsets]  # fmt: skip
+            z, found = depth_from_search(np.stack(regions), offsets)
+            self.search_s = self.volume.acquisition_s(roi[2] - roi[0], len(offsets))
+            tip = np.array([tip[0], tip[1], z])
         scene = self.volume.slice_scene(state, float(tip[2]))
-        self.volume_tracker.reset(self.imager.render(self.episode, scene, rng, roi), roi[:2], tip)
+        self.volume_tracker.reset(self.imager.render(self.episode, scene, rng, roi), roi[:2], tip,
+                                  found)
 
     def observe(
         self, rng: np.random.Generator, full_frame: bool = False

@@ -81,6 +81,10 @@ class TaskRules(StrictModel):
     error_weight_per_um: float = Field(1e-3, gt=0, description="dense reward: -w * error_um")
     success_bonus: float = Field(10.0, ge=0)
     failure_penalty: float = Field(20.0, ge=0, description="reward of a failing step: -this")
+    true_tip_ends: bool = Field(
+        True, description="the true tip leaving the field (or the volume) ends the episode as "
+        "a failure (-v0); False: only what a bench can see ends it (-v1)",
+    )
 
     @model_validator(mode="after")
     def _tolerance_below_distance(self) -> TaskRules:
@@ -220,7 +224,10 @@ class PositioningTask:
         return bool(self.in_field(tip) and abs(tip[2]) * 1e6 <= self.config.volume_half_um)
 
     def end_reason(self, m: Measurement, errors: Errors) -> str | None:
-        """Why the episode ends after measurement ``m`` (None: it goes on)."""
+        """Why the episode ends after measurement ``m`` (None: it goes on). With
+        ``true_tip_ends`` off (-v1) only the tracker's ends: ``m.tip`` is not read."""
+        if not self.config.true_tip_ends:
+            return self.tracked_end_reason(m.track.lost, errors.tracked_norm_um)
         if self.volume:
             if not self.in_volume(m.tip):
                 return OUT_OF_VOLUME

@@ -15,6 +15,14 @@ scanned range leaves only speckle or a single wall in every slice and fails the 
 When the best slice is the first or the last (``z_at_edge``) the estimate stays within the
 stack; the next stack, centred there, brackets the tip again. A lost frame leaves the
 estimate where it was. The next stack is centred on the new out-of-plane estimate.
+
+Start without the true depth (:func:`depth_from_search`, the ``-v1`` ids): nobody can click a tip
+out of plane, so a search C-scan of finely spaced slices over the template window at the
+clicked (x, y) gives the depth: the centroid of the slices' mean grey level above its median (a
+slice through the capillary shows two walls, one grazing it a broad band, so the profile peaks
+either side of the axis and its centroid is the axis). A search whose brightest slice is less
+than :data:`SEARCH_MIN_CONTRAST` above the median saw no fiber: the tracker starts lost
+(``lost_test="search"``) and says so.
 """
 
 from __future__ import annotations
@@ -26,7 +34,22 @@ import numpy as np
 from ctr_oct_env.oct.volume import VolumeConfig
 from ctr_oct_env.tracking import NCCTracker, TrackResult
 
-__all__ = ["Track3DResult", "VolumeTracker", "subslice_offset"]
+__all__ = ["SEARCH_MIN_CONTRAST", "Track3DResult", "VolumeTracker", "depth_from_search",
+           "subslice_offset"]
+
+# Grey levels of the brightest search slice's mean over the median: 27-75 with the fiber in the
+# window, 0.3 with it 600 µm off the plane (measured over 40 starts when it was chosen).
+SEARCH_MIN_CONTRAST = 5.0
+
+
+def depth_from_search(regions: np.ndarray, offsets_m: np.ndarray) -> tuple[float, bool]:
+    """The tip's out-of-plane coordinate (m) from a search stack ``regions`` (n, h, w) at
+    ``offsets_m`` (n,), and whether the fiber was seen at all (see the module doc)."""
+    means = np.asarray(regions, dtype=np.float64).reshape(len(offsets_m), -1).mean(axis=1)
+    weight = np.clip(means - np.median(means), 0.0, None)
+    if weight.max() < SEARCH_MIN_CONTRAST:
+        return 0.0, False
+    return float(np.sum(weight * offsets_m) / np.sum(weight)), True
 
 
 @dataclass(frozen=True)
@@ -65,11 +88,15 @@ class VolumeTracker:
         self.tracker = tracker
         self.volume = volume
         self.z_m = 0.0  # last good out-of-plane estimate, m
+        self.found = True  # the start's depth was found (always, when it is given)
 
-    def reset(self, region: np.ndarray, origin_xy: tuple[int, int], tip: np.ndarray) -> None:
-        """Template from ``region`` (the slice through the tip) at the known tip (x, y, z_m)."""
+    def reset(self, region: np.ndarray, origin_xy: tuple[int, int], tip: np.ndarray,
+              found: bool = True) -> None:
+        """Template from ``region`` (the slice at the start's depth) at the start (x, y, z_m);
+        ``found`` False: the start's search saw no fiber, every update is lost."""
         self.tracker.reset(region, origin_xy, (float(tip[0]), float(tip[1])))
         self.z_m = float(tip[2])
+        self.found = found
 
     def search_roi(self) -> tuple[int, int, int, int]:
         return self.tracker.search_roi()
@@ -85,6 +112,10 @@ class VolumeTracker:
                 f"{stack.dtype} {stack.shape} and {len(offsets_m)} offsets"
             )
         state = self.tracker.state
+        if not self.found:  # nothing was seen at the start: nothing to track, and it says so
+            nan = float("nan")
+            return Track3DResult(float(state[0]), float(state[1]), self.z_m, nan, True, "search",
+                                 -1, False, np.full(n, nan))
         saved = state.copy()
         results: list[TrackResult] = []
         for k in range(n):

@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode
 import ctr_oct_env  # noqa: F401
 from ctr_oct_env import ENV3D_IDS, ENV_IDS
 from ctr_oct_env.envs.vector import CTROCTVectorEnv
+from ctr_oct_env.registration import ENV3D_IDS_V1, ENV_IDS_V1
 
 CONFIGS = {
     "nominal": None,
@@ -77,7 +78,8 @@ def assert_native_equals_sync(env_id: str, config, n: int, steps: int, seed: int
 
 @pytest.mark.parametrize(("env_id", "config"), [("CTROCT3D-Coords-v0", None),
                                                ("CTROCT3D-Goal-v0", "randomized"),
-                                               ("CTROCT3D-Image-v0", "randomized")])
+                                               ("CTROCT3D-Image-v0", "randomized"),
+                                               ("CTROCT3D-Coords-v1", "randomized")])
 def test_native_3d_vector_env_equals_single_envs_with_the_same_seeds(env_id, config) -> None:
     # 110 steps: every env truncates once (randomized: its reset builds a new simulator)
     assert_native_equals_sync(env_id, config, 4, 110, seed=3, action_seed=1)
@@ -106,8 +108,13 @@ def test_native_3d_vector_env_ends_one_episode_on_a_solver_failure() -> None:
 
 
 def test_every_id_has_a_native_vector_env() -> None:
-    for env_id in ENV_IDS + ENV3D_IDS:
+    for env_id in ENV_IDS + ENV3D_IDS + ENV_IDS_V1 + ENV3D_IDS_V1:
         assert gym.spec(env_id).vector_entry_point is not None, env_id
+
+
+@pytest.mark.parametrize("env_id", ["CTROCT-Coords-v1", "CTROCT-Goal-v1"])
+def test_native_v1_vector_env_equals_single_envs_with_the_same_seeds(env_id) -> None:
+    assert_native_equals_sync(env_id, "randomized", 4, 110, seed=3, action_seed=1)
 
 
 def test_a_solver_failure_ends_one_episode_not_the_batch() -> None:

@@ -233,14 +233,14 @@ class CTROCTEnv(MeasuredStep, gym.Env):
     needs_full_frame: ClassVar[bool] = False  # the Image env observes the whole B-scan
     config_class: ClassVar[type[Any]] = EnvConfig
 
-    def __init__(
-        self, config: ConfigLike = None, task: str | None = None, render_mode: str | None = None
-    ) -> None:
+    def __init__(self, config: ConfigLike = None, task: str | None = None,
+                 render_mode: str | None = None, version: int = 0) -> None:
         cfg = self.config_class.from_any(config)
         if task is not None:
             cfg = cfg.replace(task=cfg.task.replace(task=task))
         self._check_render_mode(render_mode)
-        self.config = cfg
+        self.version = version
+        self.config = cfg = versioned(cfg, version)
         self.render_mode = render_mode
         self.sim = Simulator(cfg.sim)
         self.volume = cfg.sim.volume is not None
@@ -283,9 +283,10 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         self._command = self.joints.u(q_start)
         self._trail.clear()
         self.steps = 0
-        self.bench_s = 0.0
         m = self._latency.reset(self.sim.reset(q_start, self.np_random, episode=episode,
                                                full_frame=self.needs_full_frame))
+        # -v1 charges the start's acquisitions (the search C-scan in a volume) to the episode
+        self.bench_s = m.bench_s if self.version >= 1 else 0.0
         errors = self.task.errors(m, self.target)
         obs = self._observe(m, errors)
         self._remember(m, errors, obs)
@@ -344,6 +345,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         a volume per-axis errors and points [x_px, y_px, z_m]."""
         if self.volume:
             return {
+                "search_found": bool(self.sim.volume_tracker.found),
                 "error_xyz_um": errors.true_um.copy(),
                 "tracked_error_xyz_um": errors.tracked_um.copy(),
                 "tip": m.tip.copy(),
@@ -362,6 +364,23 @@ class CTROCTEnv(MeasuredStep, gym.Env):
     def _render_rng(self) -> np.random.Generator:
         """Noise for rendered frames: seeded by the episode, separate from the trajectory's."""
         return np.random.default_rng([self._render_seed, self.steps])
+
+
+VERSIONS = (0, 1)  # the env versions (CHANGELOG.md); the ids' -vN suffix
+
+
+def versioned(config: Any, version: int) -> Any:
+    """``config`` with the behaviour of env ``version``: 0 as it was; 1 ends only on what a
+    bench can see (``task.true_tip_ends`` off) and, in a volume, finds the start's depth by a
+    search C-scan (``sim.volume.search_start``)."""
+    if version not in VERSIONS:
+        raise ValueError(f"version={version!r}: the env versions are {list(VERSIONS)}")
+    if version == 0:
+        return config
+    sim = config.sim
+    if sim.volume is not None:
+        sim = sim.replace(volume=sim.volume.replace(search_start=True))
+    return config.replace(task=config.task.replace(true_tip_ends=False), sim=sim)
 
 
 def action_scale(sim: Simulator, joints: JointSet, task: PositioningTask, step_um: float

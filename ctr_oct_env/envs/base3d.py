@@ -84,5 +84,6 @@ class CTROCT3DEnv(CTROCTEnv):
 
     config_class: ClassVar[type[Any]] = Env3DConfig
 
-    def __init__(self, config: ConfigLike = None, render_mode: str | None = None) -> None:
-        super().__init__(config, render_mode=render_mode)
+    def __init__(self, config: ConfigLike = None, render_mode: str | None = None,
+                 version: int = 0) -> None:
+        super().__init__(config, render_mode=render_mode, version=version)

@@ -117,9 +117,11 @@ class CoordsEnv(CTROCTEnv):
 
     ## Episode End
     Terminated when the tracked error is within ξ (``reason="reached"``: what a bench controller
-    can know), on a lost track (``"lost"``), when the tip leaves the field of view
-    (``"out_of_field"``) or when the kinematics fails (``"kinematics:no_convergence"`` /
-    ``"kinematics:snapping"``). Truncated by the TimeLimit (100 steps by default).
+    can know), on a lost track (``"lost"``) or when the kinematics fails
+    (``"kinematics:no_convergence"`` / ``"kinematics:snapping"``); ``-v0`` also ends when the true
+    tip leaves the field of view (``"out_of_field"``, a failure), ``-v1`` never reads the true
+    tip (a tip that leaves the field is lost by the tracker). Truncated by the TimeLimit (100
+    steps by default).
     ``info["is_success"]`` is true only if the episode ended "reached" *and* the true error
     (``info["error_um"]``, from the simulator) is within ξ, so success rates are never flattered
     by tracking bias.
@@ -127,7 +129,8 @@ class CoordsEnv(CTROCTEnv):
     ``tracked_px``, ``target_px``, ``q``, ``score``, ``failure``
     (:func:`ctr_oct_env.tasks.is_failure` of the end reason), the bench time as in the 3-D ids
     (``bench_s``: this iteration's stage motion at ``sim.speeds`` plus one B-scan at 25 frames/s;
-    ``motion_s``, ``imaging_s``, ``episode_bench_s``), and ``reason`` on an end.
+    ``motion_s``, ``imaging_s``, ``episode_bench_s``; ``-v1`` charges the reset's frame to it),
+    and ``reason`` on an end.
 
     ## Arguments
     ``gym.make("CTROCT-Coords-v0", config=None, task=None, render_mode=None)``: ``config`` is an

@@ -71,17 +71,20 @@ class Coords3DEnv(CTROCT3DEnv):
     (:class:`~ctr_oct_env.tasks.Task3DConfig`), the tip in the field and within
     ``max_out_of_plane_um`` of the B-scan plane, the fiber ``surface_clearance_um`` above the
     episode's sample (no contact model), ≥ ``min_target_distance_um`` apart; the template is
-    taken at the start, in the slice through the tip.
+    taken at the start: ``-v0`` in the slice through the true tip, ``-v1`` in the slice at the
+    depth a search C-scan at the clicked (x, y) finds (its time charged to the episode; a search
+    that sees no fiber starts the tracker lost, ``info["search_found"]``).
 
     ## Episode End
     Terminated when the tracked 3-D error is within ξ (``"reached"``), on a lost track
-    (``"lost"``), when the true tip leaves the field or ± ``volume_half_um``
-    (``"out_of_volume"``), or on a solver failure (``"kinematics:..."``); truncated at 100
-    steps. ``info``: ``is_success`` (reached *and* the true error within ξ), ``error_um``,
+    (``"lost"``), or on a solver failure (``"kinematics:..."``); ``-v0`` also when the true tip
+    leaves the field or ± ``volume_half_um`` (``"out_of_volume"``, a failure), ``-v1`` never
+    reads the true tip; truncated at 100 steps. ``info``: ``is_success`` (reached *and* the true
+    error within ξ), ``error_um``,
     ``tracked_error_um``, per-axis ``error_xyz_um`` and ``tracked_error_xyz_um``, ``tip``,
     ``tracked``, ``target`` ([x_px, y_px, z_m]), ``score``, ``q``, ``bench_s`` (this
     iteration's stage motion + acquisition on the instrument, s), ``imaging_s``, ``motion_s``,
-    ``episode_bench_s``, ``failure``, and ``reason`` on an end.
+    ``episode_bench_s``, ``search_found``, ``failure``, and ``reason`` on an end.
     """
 
     def _make_observation_space(self) -> gym.spaces.Box:

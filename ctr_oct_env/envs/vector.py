@@ -55,6 +55,7 @@ class CTROCTVectorEnv(VectorEnv):
         task: str | None = None,
         max_episode_steps: int = MAX_EPISODE_STEPS,
         autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
+        version: int = 0,
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
@@ -69,6 +70,7 @@ class CTROCTVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.num_envs = int(num_envs)
         self.max_episode_steps = int(max_episode_steps)
+        self.version = version
         self.envs = [self._make_env(config, task) for _ in range(self.num_envs)]
         first = self.envs[0]
         self.single_observation_space = first.observation_space
@@ -188,7 +190,7 @@ class CTROCTVectorEnv(VectorEnv):
         return obs, info
 
     def _make_env(self, config: ConfigLike, task: str | None) -> Any:
-        return self.env_class(config=config, task=task)
+        return self.env_class(config=config, task=task, version=self.version)
 
     def _make_batch(self) -> Any:
         """The batched simulator of the sub-envs (after each has been reset once)."""

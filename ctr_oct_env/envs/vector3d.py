@@ -27,7 +27,7 @@ class CTROCT3DVectorEnv(CTROCTVectorEnv):
         if task is not None:
             raise ValueError(f"task={task!r}: the 3-D ids take no task (their joints and "
                              "tolerance are set in config)")
-        return self.env_class(config=config)
+        return self.env_class(config=config, version=self.version)
 
     def _make_batch(self) -> BatchSimulator3D:
         return BatchSimulator3D([e.sim for e in self.envs])

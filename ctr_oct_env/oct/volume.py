@@ -52,6 +52,20 @@ class VolumeConfig(StrictModel):
     slice_overhead_s: float = Field(
         0.0, ge=0, description="galvo flyback and settling per slice, s (0: an assumption)"
     )
+    search_start: bool = Field(
+        False, description="episode start: find the tip's depth by a search C-scan at the "
+        "clicked (x, y) (the -v1 ids) instead of taking the true depth (-v0)",
+    )
+    search_half_span_m: float = Field(
+        300e-6, gt=0, le=2e-3,
+        description="the search C-scan's half span around the plane, m: the 3-D starts' ±200 µm "
+        "slab plus the fiber's 120 µm radius, rounded up",
+    )
+    search_spacing_m: float = Field(
+        25e-6, gt=0, le=200e-6,
+        description="the search C-scan's slice pitch, m (half the tracking pitch: 3.3 µm RMS depth "
+        "error over 60 starts, measured when it was chosen)",
+    )
 
     @field_validator("n_slices")
     @classmethod
@@ -59,6 +73,12 @@ class VolumeConfig(StrictModel):
         if v % 2 == 0:
             raise ValueError(f"must be odd (a centre slice), got {v}")
         return v
+
+    @property
+    def search_offsets_m(self) -> np.ndarray:
+        """The search C-scan's slice offsets (m), symmetric about the plane."""
+        n = int(np.ceil(self.search_half_span_m / self.search_spacing_m - 1e-9))
+        return np.arange(-n, n + 1) * self.search_spacing_m
 
     @property
     def half_span_m(self) -> float:
@@ -98,7 +118,10 @@ class VolumeImager:
         """A-scans of one acquisition over ``columns`` lateral positions per slice."""
         return self.config.n_slices * int(columns)
 
-    def acquisition_s(self, columns: int) -> float:
-        """Seconds one acquisition of ``columns`` per slice takes on the instrument."""
+    def acquisition_s(self, columns: int, slices: int | None = None) -> float:
+        """Seconds one acquisition of ``columns`` per slice takes on the instrument (``slices``:
+        that many instead of the tracking stack's, e.g. the start's search)."""
         c = self.config
-        return self.a_scans(columns) / c.a_scan_rate_hz + c.n_slices * c.slice_overhead_s
+        if slices is None:
+            return self.a_scans(columns) / c.a_scan_rate_hz + c.n_slices * c.slice_overhead_s
+        return slices * int(columns) / c.a_scan_rate_hz + slices * c.slice_overhead_s
