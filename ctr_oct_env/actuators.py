@@ -399,6 +399,15 @@ class Actuators:
     def q_actual(self) -> np.ndarray:
         return self._q_act.copy()
 
+    def batch_arrays(self) -> dict[str, np.ndarray]:
+        """The stage model's arrays by the names the batched kernels take
+        (:mod:`ctr_oct_env.batch`): its state (commanded, output, scatter, actual; the batch
+        updates them in place) and its constant parameters."""
+        return {"q_cmd": self._q_cmd, "q_out": self._q_out, "q_sc": self._q_sc,
+                "q_act": self._q_act, "max_step": self._max_step, "quantum": self._quantum,
+                "drive": self._drive, "play": self._play, "lim_a": self._lim_a,
+                "lim_b": self._lim_b}  # fmt: skip
+
     def reset(self, q: np.ndarray, rng: np.random.Generator | None = None) -> None:
         """Command the stages to q (within limits): resolution and drive error apply, no
         pending backlash or hysteresis, no scatter; :attr:`q_actual` is where they stand.

@@ -262,7 +262,7 @@ class BatchSimulator:
             raise ValueError("reset() a simulator before it joins a batch")
 
     def _arrays(self, sim: Simulator) -> dict[str, np.ndarray]:
-        act, kin, im, tr = sim.actuators, sim.kinematics, sim.imager, sim.tracker
+        kin = sim.kinematics
         h, w = sim.config.imaging.shape
         if self.full_frame:
             win = (h, w)
@@ -271,36 +271,23 @@ class BatchSimulator:
             (tw, th), (mx, my) = tracker.template_size_px, tracker.search_margin_px
             win = (th + 2 * my + 1, tw + 2 * mx + 1)
         compliant = isinstance(kin, CompliantKinematics)
-        max_nodes = kin.n_nodes + 2 * sim.robot.n_tubes + 2 if compliant else _rigid_nodes(kin)
-        robot = np.stack([kin._beta_home, kin._ell, kin._lstr, kin._kappa, kin._ei,
-                          kin._gj if compliant else np.ones_like(kin._ell), kin._radii])
-        warm = (kin._warm_q, kin._warm_c, kin._has_warm) if compliant else (
-            np.zeros(2 * sim.robot.n_tubes), np.zeros(sim.robot.n_tubes), np.zeros(1, np.bool_))
+        max_nodes = kin.n_nodes + 2 * sim.robot.n_tubes + 2 if compliant else kin.max_nodes
         return {
-            "q_cmd": act._q_cmd, "q_out": act._q_out, "q_sc": act._q_sc, "q_act": act._q_act,
-            "max_step": act._max_step, "quantum": act._quantum, "drive": act._drive,
-            "play": act._play,
-            "lim_a": act._lim_a, "lim_b": act._lim_b, "robot": np.ascontiguousarray(robot),
-            "warm_q": warm[0], "warm_c": warm[1], "has_warm": warm[2],
-            "solver": np.array(kin.solver_args[6:], dtype=np.float64) if compliant
-            else np.zeros(6),
+            **sim.actuators.batch_arrays(), **kin.batch_arrays(), **sim.imager.batch_arrays(),
             "node_pos": np.zeros((max_nodes, 3)), "node_rad": np.zeros(max_nodes),
-            "track_state": tr.state, "rot": im._rot, "origin": im._origin,
-            "static_fib": im._static_fib, "beam": im._beam, "opt": im._opt, "grow": im._grow,
-            "lut": im._lut, "fpn": im._fpn, "window": np.zeros(win, dtype=np.uint8),
+            "track_state": sim.tracker.state, "window": np.zeros(win, dtype=np.uint8),
             "limited": np.zeros(2 * sim.robot.n_tubes, dtype=np.bool_),
             **_episode_arrays(sim.episode),
         }  # fmt: skip
 
     def _set_scalars(self, i: int, sim: Simulator) -> None:
-        kin, im = sim.kinematics, sim.imager
+        kin = sim.kinematics
         s = self._scalars
         s["model"][i] = COMPLIANT if isinstance(kin, CompliantKinematics) else RIGID
         s["rigid_spacing"][i] = kin.node_spacing_m if isinstance(kin, RigidKinematics) else 1.0
         s["fiber_length"][i] = sim.config.fiber.length_m
-        s["tube_band"][i] = im._tube_band_px
-        s["lut_base"][i] = im._lut_base
-        s["lut_shift"][i] = im._lut_shift
+        for name, value in sim.imager.batch_scalars().items():
+            s[name][i] = value
         s["wall_intensity"][i] = sim.episode.wall_intensity
         self._noisy[i] = sim.actuators.config.repeatability
 
@@ -317,7 +304,7 @@ class BatchSimulator:
         oy, ox = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
         nc, ns = np.zeros(n, dtype=np.float32), np.zeros(n, dtype=np.float32)
         for i in np.flatnonzero(ok):  # OCTImager.render's 3 uniforms, after a good solve only
-            oy[i], ox[i], c, sn = self.sims[i].imager._draw(rngs[i])
+            oy[i], ox[i], c, sn = self.sims[i].imager.draw(rngs[i])
             nc[i], ns[i] = c, sn
         (h, w), px, (tw, th), (mx, my), _ = self._geometry
         images = _images if n >= PARALLEL_FROM else _images_serial
@@ -399,7 +386,7 @@ class BatchSimulator:
         oy, ox = np.zeros(jobs, dtype=np.int64), np.zeros(jobs, dtype=np.int64)
         nc, ns = np.zeros(jobs, dtype=np.float32), np.zeros(jobs, dtype=np.float32)
         for j, i in enumerate(env):
-            oy[j], ox[j], c, sn = self.sims[i].imager._draw(rngs[i])
+            oy[j], ox[j], c, sn = self.sims[i].imager.draw(rngs[i])
             nc[j], ns[j] = c, sn
         (h, w), px, *_ = self._geometry
         lists, s = self._lists, self._scalars
@@ -461,16 +448,11 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return view
 
 
-def _rigid_nodes(kin: RigidKinematics) -> int:
-    total = float(np.sum(kin._ell)) + float(np.max(np.abs(kin._beta_home)))
-    return int(np.ceil(total / kin.node_spacing_m)) + 4 * kin.robot.n_tubes + 4
-
-
 def _error(sim: Simulator, status: int, done: float, shots: int, cold: bool) -> KinematicsError:
     """The KinematicsError the single simulator raises for this failure (same message)."""
     kin = sim.kinematics
     try:
-        kin._raise(int(status), sim.actuators._q_act.copy(), float(done), int(shots), bool(cold))
+        kin.raise_failure(int(status), sim.actuators.q_actual, float(done), int(shots), bool(cold))
     except KinematicsError as err:
         return err
     raise AssertionError(f"unknown solver status {status}")

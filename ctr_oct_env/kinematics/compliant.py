@@ -122,6 +122,22 @@ class CompliantKinematics:
                 self.n_nodes, self.tol_residual_per_m, self.max_newton_iter, self.trust_rad,
                 self.min_substep, self.max_shots)  # fmt: skip
 
+    def batch_arrays(self) -> dict[str, np.ndarray]:
+        """The model's arrays by the names the batched kernels take (:mod:`ctr_oct_env.batch`):
+        the robot's per-tube constants stacked (β_home, ℓ, ℓ_straight, κ, EI, GJ, radius), the
+        warm start (the batch updates it in place) and the solver settings."""
+        robot = np.stack([self._beta_home, self._ell, self._lstr, self._kappa, self._ei,
+                          self._gj, self._radii])  # fmt: skip
+        return {"robot": np.ascontiguousarray(robot), "warm_q": self._warm_q,
+                "warm_c": self._warm_c, "has_warm": self._has_warm,
+                "solver": np.array(self.solver_args[6:], dtype=np.float64)}  # fmt: skip
+
+    def raise_failure(self, status: int, q: np.ndarray, done: float, shots: int,
+                      cold: bool) -> None:
+        """Raise the KinematicsError of a failed solve's ``status`` (what a batched solve
+        reports, raised as the single solve does)."""
+        self._raise(status, q, done, shots, cold)
+
     def _run(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Solve at q; returns (alpha used, beta, twist at tips); the warm start moves to q."""
         q = self._check(q)

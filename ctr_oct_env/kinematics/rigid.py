@@ -137,6 +137,22 @@ class RigidKinematics:
     def reset(self) -> None:
         """No state to forget (present for the common interface)."""
 
+    def batch_arrays(self) -> dict[str, np.ndarray]:
+        """The model's arrays by the names the batched kernels take (:mod:`ctr_oct_env.batch`,
+        the compliant model's layout: no torsion, so GJ = 1, no warm start, no solver)."""
+        n = self.robot.n_tubes
+        robot = np.stack([self._beta_home, self._ell, self._lstr, self._kappa, self._ei,
+                          np.ones_like(self._ell), self._radii])  # fmt: skip
+        return {"robot": np.ascontiguousarray(robot), "warm_q": np.zeros(2 * n),
+                "warm_c": np.zeros(n), "has_warm": np.zeros(1, np.bool_),
+                "solver": np.zeros(6)}  # fmt: skip
+
+    @property
+    def max_nodes(self) -> int:
+        """The most backbone nodes a solve returns (the batch's buffers are this long)."""
+        total = float(np.sum(self._ell)) + float(np.max(np.abs(self._beta_home)))
+        return int(np.ceil(total / self.node_spacing_m)) + 4 * self.robot.n_tubes + 4
+
     def solve(self, q: np.ndarray) -> Backbone:
         """Backbone for joints q (2n,) after checking the joint limits."""
         q = checked_q(self.robot, q, self._lim_a, self._lim_b)

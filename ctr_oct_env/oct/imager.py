@@ -245,6 +245,24 @@ class OCTImager:
             raise ValueError(f"roi {roi} must satisfy 0 <= x0 < x1 <= {w}, 0 <= y0 < y1 <= {h}")
         return (x0, y0, x1, y1)
 
+    def batch_arrays(self) -> dict[str, np.ndarray]:
+        """The imager's constant arrays by the names the batched render takes
+        (:mod:`ctr_oct_env.batch`): the probe's rotation and origin, the fiber's static
+        profile, the beam, the optics, the growth table, the display LUT, the fixed pattern."""
+        return {"rot": self._rot, "origin": self._origin, "static_fib": self._static_fib,
+                "beam": self._beam, "opt": self._opt, "grow": self._grow, "lut": self._lut,
+                "fpn": self._fpn}  # fmt: skip
+
+    def batch_scalars(self) -> dict[str, float]:
+        """The imager's constant scalars by the names the batched render takes."""
+        return {"tube_band": self._tube_band_px, "lut_base": self._lut_base,
+                "lut_shift": self._lut_shift}  # fmt: skip
+
+    def draw(self, rng: np.random.Generator) -> tuple[int, int, float, float]:
+        """A frame's random draws (:meth:`render` makes them; a batched render makes them here):
+        the noise bank's offsets (px) and the noise phase's cosine and sine."""
+        return self._draw(rng)
+
     def _draw(self, rng: np.random.Generator) -> tuple[int, int, float, float]:
         """The frame's only random draws: bank offsets and noise phase (always 3 uniforms)."""
         u = rng.random(3)
