@@ -60,7 +60,7 @@ def _bench(args: argparse.Namespace) -> int:
     from ctr_oct_env import bench
 
     print(bench.run(args.name, as_json=args.json, quick=args.quick, publish=args.publish,
-                    split=args.split))
+                    split=args.split, version=args.env_version))
     return 0
 
 
@@ -97,6 +97,8 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--split", choices=("test", "validation", "tuning"), default=None,
                    help="lost: the rates' seed range (default test, the published; validation "
                    "confirms a threshold decision; its sweep always runs on tuning seeds)")
+    p.add_argument("--env-version", type=int, choices=(0, 1), default=None,
+                   help="lost: the env version of its episodes (default 0, the published)")
     _add_publish(p)
     p.set_defaults(handler=_bench)
 

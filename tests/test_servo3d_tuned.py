@@ -95,13 +95,17 @@ def test_bench_lost_sweeps_on_tuning_seeds_and_rates_on_the_split(monkeypatch) -
 
     calls: list[tuple] = []
 
-    def fake(protocol, config, seed, **tracker):
+    versions: set[int] = set()
+
+    def fake(protocol, config, seed, version=0, **tracker):
         calls.append((protocol, config, seed, bool(tracker)))
+        versions.add(version)
         return []
 
     monkeypatch.setattr(lost, "episode", fake)
     figures = lost.measure(quick=True, split="validation")
     assert figures["seed0"] == VALIDATION_SEED and figures["sweep_seed0"] == TUNING_SEED
+    assert versions == {0} and figures["version"] == 0
     n_rows = 3 * len(lost.PROTOCOLS) * len(lost.CONFIGS)
     rows, sweep = calls[:n_rows], calls[n_rows:]
     assert {s for *_, s, _ in rows} == {VALIDATION_SEED + i for i in range(3)}
@@ -109,6 +113,8 @@ def test_bench_lost_sweeps_on_tuning_seeds_and_rates_on_the_split(monkeypatch) -
     assert lost.SWEEP_SEED0 == TUNING_SEED
     calls.clear()
     assert lost.measure(quick=True)["seed0"] == lost.HELD_OUT_SEED  # the published: test
+    versions.clear()
+    assert lost.measure(quick=True, version=1)["version"] == 1 and versions == {1}  # -v1 episodes
 
 
 def test_bench_split_is_refused_where_it_does_not_apply() -> None:

@@ -43,12 +43,14 @@ def run(
     quick: bool = False,
     publish: str | Path | None = None,
     split: str | None = None,
+    version: int | None = None,
 ) -> str:
     """Run benchmark ``name`` and return its report (a JSON object when ``as_json``).
 
     With ``publish`` (a folder), also write the module's result fragments there. ``split``
     (tuning, validation, test; default: the module's own, test): the seeds of a module of
-    :data:`SPLIT_BENCHES`; publishing takes the test split only.
+    :data:`SPLIT_BENCHES`; publishing takes the test split only. ``version``: the env version
+    of a module whose ``measure`` takes one (default: its own).
     """
     module = load(name)
     if publish is not None and not hasattr(module, "publish"):
@@ -62,9 +64,14 @@ def run(
             raise ValueError(f"--split {split} does not publish: published figures are "
                              "measured on the test split")  # fmt: skip
         kwargs["split"] = split
+    if version is not None:
+        if "version" not in inspect.signature(module.measure).parameters:
+            raise ValueError(f"benchmark {name!r} takes no --env-version")
+        kwargs["version"] = version
     figures = module.measure(quick=quick, **kwargs)
     if publish is not None:
-        command = f"ctr-oct bench {name}{' --quick' if quick else ''} --publish"
+        flags = (" --quick" if quick else "") + (f" --env-version {version}" if version else "")
+        command = f"ctr-oct bench {name}{flags} --publish"
         for result, body in module.publish(figures).items():
             _publish.write_result(result, body, command, folder=publish)
     if as_json:

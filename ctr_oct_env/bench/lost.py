@@ -1,7 +1,8 @@
 """``ctr-oct bench lost``: how often the tracker's lost flag is wrong, over many episodes.
 
 Every frame compares the tracker's output (``Measurement.track``) with the simulator's truth
-(``Measurement.tip_px``) on ``CTROCT-Coords-v0`` episodes, nominal and with domain
+(``Measurement.tip_px``) on ``CTROCT-Coords-v0`` episodes (``--env-version 1``: ``-v1``, whose
+episodes do not end when the true tip leaves the field), nominal and with domain
 randomization (``config="randomized"``). The rates are measured on the seeds of a split
 (``split``, ``ctr-oct bench lost --split``: test, 1,000,000 + i, the published figures, by
 default; validation, 2,000,000 + i, to confirm a threshold decision before publishing); the
@@ -102,10 +103,12 @@ def env_config(config: str, **tracker: float) -> EnvConfig:
     return cfg
 
 
-def episode(protocol: str, config: str, seed: int, **tracker: float) -> list[Frame]:
-    """The frames of one episode of ``protocol`` on ``config`` (see the module doc), with the
-    tracker fields ``tracker`` overridden (default: none)."""
-    env = gym.make("CTROCT-Coords-v0", config=env_config(config, **tracker))
+def episode(protocol: str, config: str, seed: int, version: int = 0,
+            **tracker: float) -> list[Frame]:
+    """The frames of one episode of ``protocol`` on ``config`` (see the module doc) of
+    ``CTROCT-Coords-v<version>``, with the tracker fields ``tracker`` overridden (default:
+    none)."""
+    env = gym.make(f"CTROCT-Coords-v{version}", config=env_config(config, **tracker))
     obs, _ = env.reset(seed=seed)
     sim, log = env.unwrapped.sim, []
     rng = np.random.default_rng([seed, 7])
@@ -169,9 +172,10 @@ def summarize(episodes: list[list[Frame]]) -> dict[str, float]:
     return out
 
 
-def measure(quick: bool = False, split: str = "test") -> dict[str, object]:
+def measure(quick: bool = False, split: str = "test", version: int = 0) -> dict[str, object]:
     """Episodes per (protocol, config): 250 servo, 250 random, 100 stress (``quick``: 3 each),
-    on the seeds of ``split`` (test, validation or tuning); the threshold sweep on tuning seeds."""
+    on the seeds of ``split`` (test, validation or tuning) of env ``version``; the threshold
+    sweep on tuning seeds."""
     if split not in SPLITS:
         raise ValueError(f"unknown seed split {split!r}; choose from {', '.join(SPLITS)}")
     seed0 = SPLITS[split]
@@ -180,7 +184,8 @@ def measure(quick: bool = False, split: str = "test") -> dict[str, object]:
     rows = {}
     for protocol in PROTOCOLS:
         for config in CONFIGS:
-            episodes = [episode(protocol, config, seed0 + i) for i in range(counts[protocol])]
+            episodes = [episode(protocol, config, seed0 + i, version)
+                        for i in range(counts[protocol])]
             rows[f"{protocol}/{config}"] = summarize(episodes)
     sweep = []
     n = {k: 3 for k in SWEEP_EPISODES} if quick else SWEEP_EPISODES
@@ -190,7 +195,7 @@ def measure(quick: bool = False, split: str = "test") -> dict[str, object]:
     for name, value in variants:
         over = {} if name == "default" else {name: value}
         for protocol, count in n.items():
-            episodes = [episode(protocol, config, SWEEP_SEED0 + i, **over)
+            episodes = [episode(protocol, config, SWEEP_SEED0 + i, version, **over)
                         for config in CONFIGS for i in range(count)]
             sweep.append({"field": name, "value": value, "protocol": protocol,
                           **summarize(episodes)})
@@ -202,7 +207,8 @@ def measure(quick: bool = False, split: str = "test") -> dict[str, object]:
         if key.endswith(("_min", "_min_um", "_max_px")):
             total[key] = pick((r[key] for r in env_rows if math.isfinite(r[key])),
                               default=math.nan)
-    return {"rows": rows, "env_total": total, "seed0": seed0, "split": split, "sweep": sweep,
+    return {"rows": rows, "env_total": total, "seed0": seed0, "split": split, "version": version,
+            "sweep": sweep,
             "sweep_seed0": SWEEP_SEED0}  # fmt: skip
 
 
@@ -230,7 +236,8 @@ def _table(f: dict) -> str:
                         for x in ("score", "edge", "ridge"))
     notes = [
         "",
-        f"Seeds {f['seed0']:,} + i. Frame rates: false lost over the frames whose NCC peak is "
+        f"`CTROCT-Coords-v{f.get('version', 0)}`, seeds {f['seed0']:,} + i. Frame rates: "
+        "false lost over the frames whose NCC peak is "
         f"within {CORRECT_PX:g} px of the truth, missed lost over those whose peak is more than "
         f"{WRONG_PX:g} px off; episode rates: episodes with at least one such frame.",
         "",
