@@ -60,3 +60,15 @@ def test_imports_point_down_the_layers(module: str, file: Path) -> None:
         assert top not in ("agents", "baselines"), f"{module}: import ctr_oct_env.{name}"
         if top == "ctr_oct_env":
             assert LAYERS.index(_layer(name)) <= own, f"{module} ({_layer(module)}) imports {name}"
+
+
+def test_a_step_of_any_id_runs_through_one_stack() -> None:
+    """One simulator, task and env base serve the plane and the volume: a step of a 3-D id
+    enters none of the alias modules of the earlier 3-D twins, and the plane and the volume
+    step enter the same simulator, task and env base files."""
+    from ctr_oct_env.bench.layout import step_files
+
+    plane, volume = set(step_files("CTROCT-Coords-v1")), set(step_files("CTROCT3D-Coords-v1"))
+    assert not volume & {"simulator3d.py", "tasks3d.py", "envs/base3d.py"}
+    shared = {"simulator.py", "tasks.py", "envs/base.py", "joints.py"}
+    assert shared <= plane and shared <= volume
