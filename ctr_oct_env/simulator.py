@@ -294,8 +294,7 @@ class Simulator:
             raise RuntimeError("Simulator.observe() called before reset_imaging()")
         if self.volume_tracker is not None:
             stack, roi, offsets = self.acquire(rng)
-            track = self.volume_tracker.update(stack, roi[:2], offsets)
-            return stack, track, self.imager.tip_pixel(self.state)
+            return stack, *self._track_stack(stack, roi, offsets)
         roi = None if full_frame else self.tracker.search_roi()
         image = self.imager.render(self.episode, self.state, rng, roi=roi)
         track = self.tracker.update(image, (0, 0) if roi is None else roi[:2])
@@ -318,11 +317,16 @@ class Simulator:
                     ) -> Measurement:
         """A volume iteration's record: the stages' result, then ``stack`` (acquired over
         ``roi`` at ``offsets_m``) tracked."""
-        track = self.volume_tracker.update(stack, roi[:2], offsets_m)
-        tip = self.imager.tip_pixel(self.state)
+        track, tip = self._track_stack(stack, roi, offsets_m)
         imaging_s = self.volume.acquisition_s(roi[2] - roi[0])
         return Measurement(q, q_cmd, limited, tip, track, stack, motion_s, imaging_s,
                            tuple(int(v) for v in roi), np.asarray(offsets_m, dtype=np.float64))
+
+    def _track_stack(self, stack: np.ndarray, roi: tuple[int, int, int, int],
+                     offsets_m: np.ndarray) -> tuple[Any, np.ndarray]:
+        """The 3-D track of ``stack`` and the true tip [x_px, y_px, out_of_plane_m]."""
+        track = self.volume_tracker.update(stack, roi[:2], offsets_m)
+        return track, self.imager.tip_pixel(self.state)
 
     def _measure(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
                  rng: np.random.Generator, full: bool) -> Measurement:

@@ -114,16 +114,15 @@ def episode(protocol: str, config: str, seed: int, version: int = 0,
     rng = np.random.default_rng([seed, 7])
     action = rng.uniform(-1.0, 1.0, 2)
     if protocol == "stress":
-        cfg = env.unwrapped.config
-        scale = np.array([cfg.max_delta_alpha3_rad, cfg.max_delta_rho_m])
-        command = sim.robot.task_from_q(sim.actuators.q_commanded)
+        joints = env.unwrapped.joints  # the env's own action scaling, past its ends
+        command = joints.u(sim.actuators.q_commanded)
         for _ in range(STRESS_STEPS):
             action = _walk(rng, action)
             try:
-                m = sim.move(sim.robot.q_from_task(*(command + action * scale)), rng)
+                m = sim.move(joints.q(joints.command(command, action)), rng)
             except KinematicsError:
                 break
-            command = sim.robot.task_from_q(m.q_commanded)
+            command = joints.u(m.q_commanded)
             log.append(Frame.of(m, sim.config.imaging.width_px))
         env.close()
         return log

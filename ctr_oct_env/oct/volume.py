@@ -122,6 +122,5 @@ class VolumeImager:
         """Seconds one acquisition of ``columns`` per slice takes on the instrument (``slices``:
         that many instead of the tracking stack's, e.g. the start's search)."""
         c = self.config
-        if slices is None:
-            return self.a_scans(columns) / c.a_scan_rate_hz + c.n_slices * c.slice_overhead_s
-        return slices * int(columns) / c.a_scan_rate_hz + slices * c.slice_overhead_s
+        n = c.n_slices if slices is None else slices
+        return n * int(columns) / c.a_scan_rate_hz + n * c.slice_overhead_s
