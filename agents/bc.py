@@ -1,6 +1,6 @@
 """Behaviour cloning from a demonstration dataset (:mod:`ctr_oct_env.agents.dataset`).
 
-A small MLP maps the observation (a flat Box: CTROCT-Coords-v0's) to the demonstrator's action,
+A small MLP maps the observation (a flat Box: CTROCT-Coords-v1's) to the demonstrator's action,
 trained with mean squared error. The result, :class:`BCPolicy`, has stable-baselines3's
 ``predict``, so the evaluation harness runs it like any other policy::
 

@@ -40,9 +40,10 @@ from typing import Any
 
 import yaml
 
-from ctr_oct_env.agents.config import ALGOS, SHORT_NAMES, TrainConfig, load_config
+from ctr_oct_env.agents.config import ALGOS, TrainConfig, load_config, short_name
 from ctr_oct_env.agents.evaluate import CONDITIONS, DEFAULT_EPISODES
 from ctr_oct_env.config import ConfigError, preset_text
+from ctr_oct_env.registration import PLANE_IDS
 
 SPECS_DIR = "benchmarks"  # configs/benchmarks/<name>.yaml, package data
 DEFAULT_SPEC = "default"
@@ -127,7 +128,6 @@ def load_spec(
     tasks: Sequence[str] | None = None,
 ) -> Spec:
     """A shipped spec by name or a YAML path, with command-line overrides (None: keep)."""
-    import ctr_oct_env
     from ctr_oct_env.baselines.servos import SERVOS
 
     text, where = _spec_text(spec)
@@ -145,13 +145,13 @@ def load_spec(
         entry = AgentEntry(
             name=str(raw.get("name", raw.get("algo"))),
             algo=str(raw.get("algo")),
-            env=str(raw.get("env", "CTROCT-Coords-v0")),
+            env=str(raw.get("env", "CTROCT-Coords-v1")),
             config=raw.get("config"),
             timesteps=timesteps if timesteps is not None else raw.get("timesteps"),
         )
         if entry.algo not in ALGOS:
             raise ValueError(f"{where}: agents[{i}]: unknown algo {entry.algo!r}; use {ALGOS}")
-        if entry.env not in ctr_oct_env.ENV_IDS:
+        if entry.env not in PLANE_IDS:
             raise ValueError(f"{where}: agents[{i}]: unknown env {entry.env!r}")
         agents.append(entry)
     if not agents:
@@ -200,7 +200,7 @@ def runs(spec: Spec) -> list[Run]:
                 )
                 cfg.env_kwargs = {**cfg.env_kwargs, "task": task}
                 cfg.eval_freq = min(cfg.eval_freq, cfg.n_timesteps)
-                short = SHORT_NAMES.get(agent.env, agent.env)
+                short = short_name(agent.env)
                 run_id = f"{agent.name}_{short}_{task}_s{seed}"
                 out.append(
                     Run(run_id, agent.name, task, seed, cfg.to_dict(), spec.episodes,

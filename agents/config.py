@@ -11,7 +11,7 @@ only what has no rl-zoo3 key: the seed, the evaluation and checkpoint cadence, t
 type and the pixel agent's encoder pretraining (rl-zoo3 takes the first three as ``--seed``,
 ``--eval-freq``, ``--eval-episodes``, ``--vec-env`` and has no pretraining)::
 
-    CTROCT-Coords-v0:
+    CTROCT-Coords-v1:
       n_envs: 2
       n_timesteps: !!float 2e5
       policy: MlpPolicy
@@ -34,14 +34,15 @@ import yaml
 
 from ctr_oct_env.agents.wrappers import wrapper_path
 from ctr_oct_env.config import ConfigError, preset_text
+from ctr_oct_env.registration import family
 from ctr_oct_env.seeds import EVAL_CALLBACK_SEED_OFFSET as EVAL_CALLBACK_SEED_OFFSET
 from ctr_oct_env.seeds import HELD_OUT_SEED as HELD_OUT_SEED
 from ctr_oct_env.seeds import TUNING_SEED as TUNING_SEED
 
 ALGOS: tuple[str, ...] = ("ppo", "sac", "td3", "sac-her")
 VEC_ENVS: tuple[str, ...] = ("native", "subproc", "dummy")
-SHORT_NAMES = {"CTROCT-Coords-v0": "coords", "CTROCT-Image-v0": "image", "CTROCT-Goal-v0": "goal",
-               "CTROCT3D-Coords-v0": "coords3d", "CTROCT3D-Image-v0": "image3d"}
+SHORT_NAMES = {"CTROCT-Coords": "coords", "CTROCT-Image": "image", "CTROCT-Goal": "goal",
+               "CTROCT3D-Coords": "coords3d", "CTROCT3D-Image": "image3d"}  # by family
 ZOO_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "env_wrapper")
 RUN_KEYS = (  # the ctr_oct block; env_kwargs and wrapper are read there too (older configs)
     "seed",
@@ -101,7 +102,12 @@ class TrainConfig:
 
 def default_config_name(algo: str, env_id: str) -> str:
     """The shipped config of ``algo`` on ``env_id``: ``agents/<algo>_<env>.yaml`` (a preset)."""
-    return f"agents/{algo.replace('-', '_')}_{SHORT_NAMES.get(env_id, env_id)}.yaml"
+    return f"agents/{algo.replace('-', '_')}_{short_name(env_id)}.yaml"
+
+
+def short_name(env_id: str) -> str:
+    """The run folders' and configs' name of ``env_id``'s family (``coords``, ``image3d``, ...)."""
+    return SHORT_NAMES.get(family(env_id), env_id)
 
 
 def _read(path: str | Path | None, algo: str, env_id: str) -> tuple[str, str]:
@@ -168,10 +174,14 @@ def load_config(
         raise ValueError(f"unknown algorithm {algo!r}; choose from {list(ALGOS)}")
     text, file = _read(path, algo, env_id)
     data = yaml.safe_load(text) or {}
-    if env_id not in data:
+    # the block of env_id, or of another version of its family (the envs of a family observe and
+    # act alike, so one block's hyperparameters train any version)
+    key = env_id if env_id in data else next(
+        (k for k in data if k != "ctr_oct" and family(k) == family(env_id)), None)
+    if key is None:
         known = [k for k in data if k != "ctr_oct"]
         raise ValueError(f"{file} has no block for env {env_id!r} (it has {known})")
-    block = dict(data[env_id])
+    block = dict(data[key])
     run = dict(data.get("ctr_oct") or {})
     file_algo = run.pop("algo", algo)
     if file_algo != algo:

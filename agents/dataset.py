@@ -27,6 +27,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ctr_oct_env.registration import latest
+
 SEED_SPLIT = "validation"
 
 
@@ -91,7 +93,7 @@ def record(
     if max_episode_steps is not None and max_episode_steps < 1:
         raise ValueError("--max-episode-steps must be at least 1")
     spec = resolve_policy(policy)
-    env_id = env_id or spec.env_id
+    env_id = env_id or latest(spec.env_id)
     dataset_id = dataset_id or default_dataset_id(spec.name, env_id)
     seeds = split_seeds(SEED_SPLIT, episodes)
     kwargs = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}

@@ -1,10 +1,10 @@
 """DAgger: a pixel policy trained to act as a coordinate teacher does (Ross et al., AISTATS 2011).
 
-The 3-D pixel agent (``CTROCT3D-Image-v0``) learns from pixels by imitation rather than by RL
+The 3-D pixel agent (``CTROCT3D-Image-v1``) learns from pixels by imitation rather than by RL
 from scratch (a CNN SAC from pixels costs ~0.4 s per gradient step on this machine's CPU). The
 teacher is a shipped coordinate agent (``sac3d``, which reads the tracker's numbers); its
 observation at each step is rebuilt from the step's public ``info`` (the tracked tip, the target,
-the tracked error and the NCC score: what ``CTROCT3D-Coords-v0`` observes at the same state).
+the tracked error and the NCC score: what ``CTROCT3D-Coords-v1`` observes at the same state).
 
 Round 0 rolls the teacher and records (pixels, teacher action); every later round rolls the
 student (the pixel policy) and records the teacher's action on the states the student visits;
@@ -25,7 +25,7 @@ from ctr_oct_env.envs.coords3d import coords3d_observation
 
 
 def teacher_observation(env: gym.Env, info: dict[str, Any]) -> np.ndarray:
-    """The ``CTROCT3D-Coords-v0`` observation of the state ``info`` reports."""
+    """The ``CTROCT3D-Coords-v1`` observation of the state ``info`` reports."""
     return coords3d_observation(env.unwrapped, info["tracked"], info["target"],
                                 info["tracked_error_xyz_um"], info["score"])
 

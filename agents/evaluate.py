@@ -2,7 +2,7 @@
 
 A protocol over the shared harness (:mod:`ctr_oct_env.evaluation`, the same code as the servo's
 Table II). Each episode seed fixes the start and the target (the env draws them from
-``reset(seed=...)`` before any rendering, so ``CTROCT-Coords-v0``, ``-Image-v0`` and ``-Goal-v0``
+``reset(seed=...)`` before any rendering, so ``CTROCT-Coords-v1``, ``-Image-v1`` and ``-Goal-v1``
 give the same start and target for a seed). Held-out seeds start at
 :data:`~ctr_oct_env.agents.config.HELD_OUT_SEED` (1 000 000), disjoint from the training workers'
 seeds (< 50 000) and the EvalCallback's (50 000 + training seed). Each policy runs on the nominal
@@ -34,7 +34,7 @@ from ctr_oct_env.agents.loading import (
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import Outcome
 from ctr_oct_env.oct import SAMPLE_PRESETS
-from ctr_oct_env.registration import PLANE_IDS
+from ctr_oct_env.registration import PLANE_IDS, latest
 from ctr_oct_env.seeds import split_seeds
 
 BASELINES: tuple[str, ...] = ("servo", "servo-tuned")  # the paper's servo and the tuned one
@@ -149,7 +149,7 @@ def evaluate(
     for cond in conditions:  # build every policy up front: bad input fails before any episode
         cfg = env_config(config, cond)
         for spec in specs:
-            env = make_env(env_id or spec.env_id, cfg, task)
+            env = make_env(env_id or latest(spec.env_id), cfg, task)
             cells[(cond, spec.name)] = (env, build_policy(spec, env))
     batched = {  # the episodes run side by side on native vector envs, the numbers unchanged
         key: evaluation.batched_env(env.spec.id, len(seed_list), config=env.unwrapped.config)
@@ -177,7 +177,8 @@ def evaluate(
     wall = time.perf_counter() - t0
     summary = {
         cond: {
-            s.name: {**evaluation.aggregate(results[cond][s.name]), "env_id": env_id or s.env_id}
+            s.name: {**evaluation.aggregate(results[cond][s.name]),
+                     "env_id": env_id or latest(s.env_id)}
             for s in specs
         }
         for cond in conditions

@@ -3,8 +3,8 @@
 Every policy runs the 3-D task from the same seeds (``HELD_OUT_SEED`` + i, never used in
 training or tuning; ``split="validation"``: ``VALIDATION_SEED`` + i, where decisions such as
 ``servo3d-tuned`` against ``servo3d`` are taken; ``"tuning"``: ``TUNING_SEED`` + i), on the id
-it observes (the servo and the coordinate agents ``CTROCT3D-Coords-v0``, the pixel agent
-``CTROCT3D-Image-v0``: the same episodes, tested), on the nominal simulator and with domain
+it observes (the servo and the coordinate agents ``CTROCT3D-Coords-v1``, the pixel agent
+``CTROCT3D-Image-v1``: the same episodes, tested), on the nominal simulator and with domain
 randomization (the ``randomized`` preset's ranges). Per policy and condition: success (ended
 "reached" with the true 3-D error within ξ), iterations to success (probing moves included),
 **bench time to success** (the episode's stage motion and C-scan acquisitions on the
@@ -33,7 +33,7 @@ from ctr_oct_env.registration import family
 from ctr_oct_env.seeds import split_seeds
 from ctr_oct_env.stats import estimate
 
-ENV_ID = "CTROCT3D-Coords-v0"
+ENV_ID = "CTROCT3D-Coords-v1"
 SHIPPED_3D: dict[str, str] = {"sac3d": "sac_coords3d", "ppo3d": "ppo_coords3d",
                               "pixel3d": "sac_image3d"}
 # The 3-D servo at two gains of the Table-II-style rows (ctr-oct bench servo3d, ξ = 30 µm):
@@ -171,12 +171,13 @@ def measure_claims_3d(folder: Path, episodes: int) -> dict[str, Any]:
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
     out = {}
     for condition in CONDITIONS:
-        env = gym.make(env_id_of(str(folder)), config=env_config(condition))
+        env = gym.make(at_version(env_id_of(str(folder)), ENV_ID), config=env_config(condition))
         out[condition] = run_policy(str(folder), env, seeds)
     nominal, randomized = summarize(out["nominal"]), summarize(out["randomized"])
     return {
         "source": "ctr-oct claim (agents/evaluate3d.py, the held-out 3-D protocol)",
-        "commit": publish.commit(), "episodes": episodes, "seeds": f"{seeds[0]}-{seeds[-1]}",
+        "commit": publish.commit(), "env_id": at_version(env_id_of(str(folder)), ENV_ID),
+        "episodes": episodes, "seeds": f"{seeds[0]}-{seeds[-1]}",
         "success_rate": nominal["success_pct"].value / 100.0,
         "success_rate_randomized": randomized["success_pct"].value / 100.0,
         "final_error_median_um": nominal["final_error_um"].value,

@@ -59,6 +59,7 @@ def measure_claims(model: str | Path, episodes: int = CLAIM_EPISODES) -> dict[st
     return {
         "source": "ctr-oct claim (the held-out protocol of ctr-oct evaluate)",
         "commit": publish.commit(),
+        "env_id": nominal["env_id"],
         "episodes": episodes,
         "seeds": f"{seeds[0]}-{seeds[-1]}",
         "success_rate": nominal["success_rate"].value,

@@ -34,7 +34,7 @@ from ctr_oct_env.registration import family
 MODELS_DIR = Path(ctr_oct_env.__file__).resolve().parent / "models"
 SHIPPED: dict[str, str] = {"ppo": "ppo_coords", "sac": "sac_coords", "pixel": "ppo_image"}
 ALGO_OF_POLICY_MODULE = {"stable_baselines3.sac": "sac", "stable_baselines3.td3": "td3"}
-SERVO_ENV = "CTROCT-Coords-v0"
+SERVO_ENV = "CTROCT-Coords-v1"
 # what ``ctr-oct evaluate`` compares when no --policies is given (here, so that the command
 # line's help can name them without importing the evaluation)
 DEFAULT_POLICIES: tuple[str, ...] = ("servo", "servo-broyden", "servo-tuned", "ppo", "sac", "pixel")
@@ -161,8 +161,8 @@ def _zip_info(zip_path: Path) -> tuple[str, str]:
         algo = "sac-her"
     space = data.get("observation_space", {})
     if "Dict" in str(space.get(":type:", "")):
-        return algo, "CTROCT-Goal-v0"
-    return algo, ("CTROCT-Image-v0" if len(space.get("_shape") or ()) == 3 else SERVO_ENV)
+        return algo, "CTROCT-Goal-v1"
+    return algo, ("CTROCT-Image-v1" if len(space.get("_shape") or ()) == 3 else SERVO_ENV)
 
 
 def resolve_policy(name: str) -> PolicySpec:

@@ -144,7 +144,7 @@ def _claims(name: str, claimed: dict[str, Any] | None) -> str:
 
 def _load(name: str, folder: str, env_id: str) -> str:
     evaluate = (
-        f"ctr-oct evaluate --env CTROCT3D-Coords-v0 --policies {name}"
+        f"ctr-oct evaluate --env CTROCT3D-Coords-v1 --policies {name}"
         if env_id.startswith("CTROCT3D-")
         else f"ctr-oct evaluate --policies {name}"
     )

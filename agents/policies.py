@@ -1,4 +1,4 @@
-"""A small feature extractor for the pixel env (``CTROCT-Image-v0``), imported by its models.
+"""A small feature extractor for the pixel env (``CTROCT-Image-v1``), imported by its models.
 
 :class:`SmallCNN` adds two coordinate channels to the input (CoordConv, Liu et al., NeurIPS
 2018: position is what the task is about) and has three stride-2 convolutions, a flatten and one

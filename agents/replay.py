@@ -23,6 +23,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ctr_oct_env.registration import latest
+
 # Largest |policy action - recorded action| accepted in an open-loop replay, in the action
 # space's units ([-1, 1]): 1,000 times a float32 last-bit difference, 0.1 % of the range.
 ACTION_ATOL = 1e-3
@@ -91,9 +93,10 @@ def replay_check(env: gym.Env, policy: Any, check: dict[str, Any]) -> dict[str, 
 
 
 def model_env(folder: str | Path) -> tuple[gym.Env, Any]:
-    """(the default env of the id a model folder observes, the model as a policy on it)."""
+    """(the default env of the id a model folder observes, at the latest version; the model as a
+    policy on it)."""
     from ctr_oct_env.agents.loading import build_policy, resolve_policy
 
     spec = resolve_policy(str(folder))
-    env = gym.make(spec.env_id)
+    env = gym.make(latest(spec.env_id))
     return env, build_policy(spec, env)

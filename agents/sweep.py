@@ -20,13 +20,13 @@ iteration inside ξ, so below ξ it measures the size of the last step, not the 
   the same servo at λ = 0.3 and 1.0, so the best is at least as good as those on the tuning seeds.
 - **3-D servo** (``ctr-oct sweep servo3d``): the same for the 3-D servo
   (:class:`~ctr_oct_env.baselines.servo3d.Servo3DConfig`: gain, adaptive-gain profile, probing
-  amplitude and series; the 3-D servo has no Broyden update) on ``CTROCT3D-Coords-v0`` tuning
+  amplitude and series; the 3-D servo has no Broyden update) on ``CTROCT3D-Coords-v1`` tuning
   episodes, scored by the 3-D evaluation's episode loop (:mod:`ctr_oct_env.agents.evaluate3d`:
   success is "reached" with the true 3-D error within ξ, iterations include the probing moves).
   The search starts from the named 3-D servos ``servo3d`` (λ = 0.3) and ``servo3d-fast``
   (λ = 0.6) and the paper's λ = 0.1. Its best is frozen in ``configs/servo3d_tuned.yaml``
   (``servo3d-tuned``), and chosen against ``servo3d`` on validation seeds by
-  ``ctr-oct evaluate --env CTROCT3D-Coords-v0 --policies servo3d servo3d-tuned --split
+  ``ctr-oct evaluate --env CTROCT3D-Coords-v1 --policies servo3d servo3d-tuned --split
   validation``.
 - **Agent** (``ctr-oct sweep ppo|sac|td3|sac-her``): one trial is one training run of the shipped
   config with sampled hyperparameters, by the training code of ``ctr-oct train``; ASHA's resource
@@ -56,11 +56,12 @@ import numpy as np
 import yaml
 
 from ctr_oct_env.agents.config import ALGOS, TUNING_SEED, TrainConfig, load_config
+from ctr_oct_env.registration import PLANE_IDS, family
 
 ITERATION_WEIGHT = 0.001  # objective: success rate − 0.001 × mean iterations of the successes
 SERVO = "servo"
 SERVO3D = "servo3d"
-SERVO3D_ENV = "CTROCT3D-Coords-v0"
+SERVO3D_ENV = "CTROCT3D-Coords-v1"
 TARGETS: tuple[str, ...] = (SERVO, SERVO3D, *ALGOS)
 METRIC = "objective"
 
@@ -318,7 +319,6 @@ class SweepResult:
 
 def _check(target: str, env_id: str, trials: int, episodes: int, rungs: int,
            task: str | None = None) -> None:  # fmt: skip
-    import ctr_oct_env
 
     if target not in TARGETS:
         raise ValueError(f"unknown sweep target {target!r}; choose from {list(TARGETS)}")
@@ -327,10 +327,10 @@ def _check(target: str, env_id: str, trials: int, episodes: int, rungs: int,
             raise ValueError(f"the 3-D servo reads {SERVO3D_ENV} observations, not {env_id}")
         if task is not None:
             raise ValueError("--task: the 3-D task has no axis option (the servo3d target)")
-    elif env_id not in ctr_oct_env.ENV_IDS:
-        raise ValueError(f"unknown env {env_id!r}; choose from {list(ctr_oct_env.ENV_IDS)}")
-    if target == SERVO and env_id != "CTROCT-Coords-v0":
-        raise ValueError(f"the servo reads CTROCT-Coords-v0 observations, not {env_id}")
+    elif env_id not in PLANE_IDS:
+        raise ValueError(f"unknown env {env_id!r}; choose from {list(PLANE_IDS)}")
+    if target == SERVO and family(env_id) != "CTROCT-Coords":
+        raise ValueError(f"the servo reads CTROCT-Coords observations, not {env_id}")
     if trials < 1:
         raise ValueError(f"--trials must be at least 1, got {trials}")
     if rungs < 1 or episodes < rungs:
@@ -353,9 +353,9 @@ def sweep(
 ) -> SweepResult:
     """Run the sweep on Ray Tune; write ``best.yaml``, ``trials.csv`` and ``sweep.json``.
 
-    ``env_id`` None: the target's own (``CTROCT3D-Coords-v0`` for ``servo3d``, else
-    ``CTROCT-Coords-v0``)."""
-    env_id = env_id or (SERVO3D_ENV if target == SERVO3D else "CTROCT-Coords-v0")
+    ``env_id`` None: the target's own (``CTROCT3D-Coords-v1`` for ``servo3d``, else
+    ``CTROCT-Coords-v1``)."""
+    env_id = env_id or (SERVO3D_ENV if target == SERVO3D else "CTROCT-Coords-v1")
     _check(target, env_id, trials, episodes, rungs, task)
     servo = target in SERVO_SPACES
     base = None if servo else load_config(target, env_id, n_timesteps=timesteps)

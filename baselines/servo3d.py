@@ -5,7 +5,7 @@ exceeds ``max_condition``, at most ``max_reprobes`` times, then stop with a reas
 non-finite command) and its optional adaptive gain.
 
 s and s* are the tracked tip and the target in µm (image X, image Y, plane normal), read from
-the ``CTROCT3D-Coords-v0`` observation with the device's known constants (image size, pixel
+the ``CTROCT3D-Coords-v1`` observation with the device's known constants (image size, pixel
 size, the volume's half depth): no simulator internals. Ĵ⁺ is the Moore-Penrose pseudo-inverse
 (the inverse for k = 3; the least-norm command for k > 3).
 """

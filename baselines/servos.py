@@ -12,14 +12,14 @@ the paper's controller; the tolerance ξ and the protocol (task) always come fro
   part of it.
 
 The 3-D servos (:data:`SERVOS_3D`, :class:`~ctr_oct_env.baselines.servo3d.Servo3DConfig`
-overrides, run by ``ctr-oct evaluate --env CTROCT3D-Coords-v0``):
+overrides, run by ``ctr-oct evaluate --env CTROCT3D-Coords-v1``):
 
 - ``servo3d`` (λ = 0.3) and ``servo3d-fast`` (λ = 0.6), gains read off the Table-II-style rows
   of ``ctr-oct bench servo3d``;
 - ``servo3d-tuned``: every parameter of the 3-D servo (gain, adaptive-gain profile, probing
   amplitude and series) chosen by ``ctr-oct sweep servo3d`` on 3-D tuning seeds and frozen in
   ``configs/servo3d_tuned.yaml``; it is compared with ``servo3d`` on validation seeds
-  (``ctr-oct evaluate --env CTROCT3D-Coords-v0 --policies servo3d servo3d-tuned --split
+  (``ctr-oct evaluate --env CTROCT3D-Coords-v1 --policies servo3d servo3d-tuned --split
   validation``), never on the test seeds.
 """
 
@@ -91,7 +91,7 @@ def make_servo(
 
 
 def make_servo3d(name: str, env: Any) -> VisualServo3DPolicy:
-    """The 3-D servo ``name`` (:data:`SERVOS_3D`) for a ``CTROCT3D-Coords-v0`` env (ξ: the
+    """The 3-D servo ``name`` (:data:`SERVOS_3D`) for a ``CTROCT3D-Coords-v1`` env (ξ: the
     env's)."""
     if name not in SERVOS_3D:
         raise ValueError(f"unknown 3-D servo {name!r}; choose from {list(SERVOS_3D)}")

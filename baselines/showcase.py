@@ -75,13 +75,13 @@ def servo_frames(seed: int = 0, steps: int = 60,
                  config: dict | None = None) -> tuple[np.ndarray, list[np.ndarray]]:
     """A full B-scan (uint8) at the start and the RGB frames of one servo episode.
 
-    The frames are ``CTROCT-Coords-v0``'s ``rgb_array`` render (``draw_marks``): target (green
+    The frames are ``CTROCT-Coords-v1``'s ``rgb_array`` render (``draw_marks``): target (green
     cross), tracked tip (yellow circle, red when lost) and its path (orange); :func:`with_legend`
     adds the legend of these marks. ``config``: env config overrides (default: none).
     """
     from ctr_oct_env.baselines.visual_servo import VisualServoPolicy
 
-    env = gym.make("CTROCT-Coords-v0", render_mode="rgb_array", max_episode_steps=steps,
+    env = gym.make("CTROCT-Coords-v1", render_mode="rgb_array", max_episode_steps=steps,
                    **({"config": config} if config is not None else {}))
     policy = VisualServoPolicy.from_env(env, gain=0.3)
     obs, _ = env.reset(seed=seed)

@@ -12,8 +12,8 @@ from ctr_oct_env.seeds import HELD_OUT_SEED
 
 
 def servo_path_3d(seed: int = HELD_OUT_SEED, gain: float = 0.3) -> dict[str, np.ndarray]:
-    """One servo episode of ``CTROCT3D-Coords-v0``: true tip path (µm), target, last stack."""
-    env = gym.make("CTROCT3D-Coords-v0")
+    """One servo episode of ``CTROCT3D-Coords-v1``: true tip path (µm), target, last stack."""
+    env = gym.make("CTROCT3D-Coords-v1")
     servo = VisualServo3DPolicy.from_env(env, gain=gain)
     task = env.unwrapped.task
     obs, info = env.reset(seed=seed)

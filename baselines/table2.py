@@ -23,6 +23,7 @@ from ctr_oct_env import evaluation
 from ctr_oct_env.baselines.servos import GAIN_VARIANTS, SERVOS, make_servo
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import EpisodeRecord, Outcome
+from ctr_oct_env.seeds import HELD_OUT_SEED
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,7 @@ def make_env(row: Row, render: bool = False, config: Any = None) -> gym.Env:
         )
     )
     return gym.make(
-        "CTROCT-Coords-v0",
+        "CTROCT-Coords-v1",
         config=cfg,
         max_episode_steps=MAX_STEPS,
         render_mode="rgb_array" if render else None,
@@ -165,7 +166,7 @@ def plots(out: Path, by_row: dict[tuple[Row, str], list[EpisodeRecord]], config:
 def run_table2(
     out_dir: str | Path = "reports/table2",
     episodes: int = 30,
-    seed: int = 1000,
+    seed: int = HELD_OUT_SEED,
     servos: tuple[str, ...] = GAIN_VARIANTS,
     config: Any = None,
     progress: bool = True,

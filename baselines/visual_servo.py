@@ -4,7 +4,7 @@ Baran et al., Section III Remark 1 and Section IV: the 2 × 2 image Jacobian Ĵ 
 respect to (α3, ρ2 = ρ3) is estimated from probing moves of each joint from the start pose
 (several series averaged); then each iteration commands Δq = −λ Ĵ⁻¹ (s − s*) until ‖e‖ ≤ ξ
 (in the 1-D protocols, the error along the tested axis). The policy sees only the observation
-an agent gets from ``CTROCT-Coords-v0`` (tracked tip and target) and the device's known
+an agent gets from ``CTROCT-Coords-v1`` (tracked tip and target) and the device's known
 constants (image size, pixel size, action scaling), never simulator internals.
 
 Options, each compared in ``ctr-oct servo --table2``:

@@ -1,7 +1,7 @@
 # The default configuration of every CTROCT-* env (equals ctr_oct_env.envs.default_config();
 # a test checks it). Keys left out take their defaults: sim.robot is configs/robot_baran2017.yaml,
 # sim.actuators configs/actuators_owis.yaml, sim.imaging configs/imaging_telesto2.yaml,
-# sim.tracker configs/tracker_ncc.yaml. Use: gym.make("CTROCT-Coords-v0", config="configs/env_default.yaml")
+# sim.tracker configs/tracker_ncc.yaml. Use: gym.make("CTROCT-Coords-v1", config="configs/env_default.yaml")
 task:
   task: xy                    # "x" | "y" | "xy": the paper's three protocols
   tolerance_um: 30.0          # success radius ξ, µm
@@ -22,7 +22,7 @@ sim:
 joints:
   inputs: [alpha3, rho23]     # the paper's actuated inputs: α3 and ρ2 = ρ3
   step: [0.05, 1.0e-4]        # Δα3 rad and Δρ m for |action| = 1
-crop_size_px: 64              # CTROCT-Image-v0 view size
+crop_size_px: 64              # CTROCT-Image-v1 view size
 trail_length: 30
 randomization:
   enabled: false

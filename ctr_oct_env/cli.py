@@ -8,6 +8,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from ctr_oct_env.seeds import HELD_OUT_SEED  # a module of constants: no heavy import
+
 Handler = Callable[[argparse.Namespace], int]
 
 
@@ -98,7 +100,7 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
                    help="lost: the rates' seed range (default test, the published; validation "
                    "confirms a threshold decision; its sweep always runs on tuning seeds)")
     p.add_argument("--env-version", type=int, choices=(0, 1), default=None,
-                   help="lost: the env version of its episodes (default 0, the published)")
+                   help="lost: the env version of its episodes (default 1, the latest)")
     _add_publish(p)
     p.set_defaults(handler=_bench)
 
@@ -189,7 +191,8 @@ def _publish_table2(args: argparse.Namespace, result: dict) -> None:
     from ctr_oct_env.baselines.table2 import PAPER_SERVO, headline, markdown
 
     folder = Path(args.publish)
-    command = f"ctr-oct servo --table2 --episodes {args.episodes} --seed {args.seed} --publish"
+    seed = f" --seed {args.seed}" if args.seed != HELD_OUT_SEED else ""
+    command = f"ctr-oct servo --table2 --episodes {args.episodes}{seed} --publish"
     paper = [r for r in result["results"] if r[1] == PAPER_SERVO]
     body = markdown(paper) + "\n" + headline(result["results"]) + "\n"
     publish.write_result("table2_paper", body, command, folder)
@@ -213,7 +216,8 @@ def _add_servo(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--table2", action="store_true", help="run the paper's Table II protocol "
                    "(required: without it the command stops with an error)")  # fmt: skip
     p.add_argument("--episodes", type=int, default=30, help="seeded episodes per row")
-    p.add_argument("--seed", type=int, default=1000, help="first episode seed")
+    p.add_argument("--seed", type=int, default=HELD_OUT_SEED,
+                   help="first episode seed (default: the test split's, ctr_oct_env.seeds)")
     p.add_argument(
         "--servos",
         nargs="*",
@@ -238,7 +242,7 @@ def _add_publish(p: argparse.ArgumentParser) -> None:
 def _train(args: argparse.Namespace) -> int:
     if args.timesteps is not None and args.timesteps < 1:
         raise ValueError(f"--timesteps must be a positive number of steps, got {args.timesteps}")
-    from ctr_oct_env.agents.config import SHORT_NAMES, load_config
+    from ctr_oct_env.agents.config import load_config, short_name
     from ctr_oct_env.agents.train import train
 
     cfg = load_config(
@@ -250,7 +254,7 @@ def _train(args: argparse.Namespace) -> int:
         n_envs=args.n_envs,
         vec_env=args.vec_env,
     )
-    out = args.out or f"runs/{args.algo}_{SHORT_NAMES.get(args.env, args.env)}_s{cfg.seed}"
+    out = args.out or f"runs/{args.algo}_{short_name(args.env)}_s{cfg.seed}"
     folder = train(cfg, out, resume=args.resume, progress_bar=not args.no_progress)
     print(f"model, statistics, config and learning curve written to {folder}/")
     return 0
@@ -273,7 +277,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--algo", required=True, choices=ALGOS, help="the algorithm (required)")
-    p.add_argument("--env", default="CTROCT-Coords-v0", choices=PLANE_IDS + VOLUME_IDS,
+    p.add_argument("--env", default="CTROCT-Coords-v1", choices=PLANE_IDS + VOLUME_IDS,
                    metavar="ENV", help=f"env id: {', '.join(PLANE_IDS + VOLUME_IDS)}")  # fmt: skip
     p.add_argument("--config", default=None, help="YAML (default: configs/agents/ALGO_ENV.yaml)")
     p.add_argument("--seed", type=int, default=None, help="overrides the config's seed")
@@ -403,8 +407,8 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         "--env",
         default=None,
         help="run every policy on this env id "
-        "(default: each policy's own: servo and Coords agents on CTROCT-Coords-v0); "
-        "CTROCT3D-Coords-v0 runs the 3-D protocol (servo3d, servo3d-fast, servo3d-tuned, "
+        "(default: each policy's own: servo and Coords agents on CTROCT-Coords-v1); "
+        "CTROCT3D-Coords-v1 runs the 3-D protocol (servo3d, servo3d-fast, servo3d-tuned, "
         "sac3d, ...)",
     )
     p.add_argument(
@@ -652,7 +656,7 @@ def _add_benchmark(sub: argparse._SubParsersAction) -> None:
 def _sweep(args: argparse.Namespace) -> int:
     from ctr_oct_env.agents.sweep import sweep
 
-    options = [("env", args.env if args.env not in (None, "CTROCT-Coords-v0") else None),
+    options = [("env", args.env if args.env not in (None, "CTROCT-Coords-v1") else None),
                ("trials", args.trials), ("episodes", args.episodes), ("rungs", args.rungs),
                ("timesteps", args.timesteps), ("task", args.task), ("seed", args.seed),
                ("cpus", args.cpus)]  # fmt: skip
@@ -703,8 +707,8 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("target", choices=TARGETS, help="servo, servo3d (the 3-D servo) or an algorithm")
-    p.add_argument("--env", default=None, help="env id (default: CTROCT-Coords-v0; servo: Coords "
-                   "only; servo3d: CTROCT3D-Coords-v0)")  # fmt: skip
+    p.add_argument("--env", default=None, help="env id (default: CTROCT-Coords-v1; servo: Coords "
+                   "only; servo3d: CTROCT3D-Coords-v1)")  # fmt: skip
     p.add_argument("--trials", type=int, default=32, help="Optuna samples")
     p.add_argument("--episodes", type=int, default=100, help="tuning episodes per score")
     p.add_argument("--rungs", type=int, default=4, help="ASHA rungs (scores per trial)")

@@ -36,6 +36,7 @@ ENV_IDS_V1: tuple[str, ...] = tuple(i.replace("-v0", "-v1") for i in ENV_IDS)
 ENV3D_IDS_V1: tuple[str, ...] = tuple(i.replace("-v0", "-v1") for i in ENV3D_IDS)
 PLANE_IDS: tuple[str, ...] = (*ENV_IDS_V1, *ENV_IDS)  # every version of the 2-D ids, newest first
 VOLUME_IDS: tuple[str, ...] = (*ENV3D_IDS_V1, *ENV3D_IDS)
+LATEST_VERSION = 1  # the version every command trains, evaluates and publishes on by default
 
 
 def family(env_id: str) -> str:
@@ -43,6 +44,12 @@ def family(env_id: str) -> str:
     family observe and act alike, so a policy of one version runs on the others."""
     name, _, version = env_id.rpartition("-v")
     return name if version.isdigit() else env_id
+
+
+def latest(env_id: str) -> str:
+    """``env_id``'s family at :data:`LATEST_VERSION` (``CTROCT-Coords-v0`` → ``CTROCT-Coords-v1``):
+    the id a policy trained on any version is evaluated on by default."""
+    return f"{family(env_id)}-v{LATEST_VERSION}"
 
 
 def register_envs() -> None:

@@ -17,10 +17,10 @@ from ctr_oct_env import cli
 from ctr_oct_env.agents.config import ALGOS, load_config
 
 ENV_OF = {
-    "ppo": "CTROCT-Coords-v0",
-    "sac": "CTROCT-Coords-v0",
-    "td3": "CTROCT-Coords-v0",
-    "sac-her": "CTROCT-Goal-v0",
+    "ppo": "CTROCT-Coords-v1",
+    "sac": "CTROCT-Coords-v1",
+    "td3": "CTROCT-Coords-v1",
+    "sac-her": "CTROCT-Goal-v1",
 }
 
 
@@ -110,7 +110,7 @@ def test_the_pixel_config_builds_a_small_cnn(tmp_path):
     from ctr_oct_env.agents.policies import SmallCNN
     from ctr_oct_env.agents.train import train
 
-    cfg = tiny("ppo", "CTROCT-Image-v0", steps=64)
+    cfg = tiny("ppo", "CTROCT-Image-v1", steps=64)
     out = train(cfg, tmp_path / "pix", progress_bar=False)
     spec = resolve_policy(str(out))
     policy = build_policy(spec, gym.make(spec.env_id)).model.policy
@@ -125,7 +125,7 @@ def test_the_pixel_config_builds_a_small_cnn(tmp_path):
     [
         (["--algo", "a2c"], "invalid choice"),
         (["--algo", "ppo", "--config", "nope.yaml"], "config file nope.yaml not found"),
-        (["--algo", "ppo", "--env", "CTROCT-Goal-v0"], "no shipped config agents/ppo_goal.yaml"),
+        (["--algo", "ppo", "--env", "CTROCT-Goal-v1"], "no shipped config agents/ppo_goal.yaml"),
         (["--algo", "ppo", "--seed", "60000"], "seed must be in [0, 50000)"),
         (["--algo", "ppo", "--resume", "missing.zip"], "checkpoint missing.zip not found"),
     ],
@@ -142,9 +142,9 @@ def test_bad_training_input_gives_one_clear_line(argv, message, capsys, tmp_path
 
 def test_wrong_env_block_in_config(tmp_path):
     file = tmp_path / "c.yaml"
-    file.write_text("CTROCT-Image-v0: {n_envs: 1}\n")
-    with pytest.raises(ValueError, match="no block for env 'CTROCT-Coords-v0'"):
-        load_config("ppo", "CTROCT-Coords-v0", file)
+    file.write_text("CTROCT-Image-v1: {n_envs: 1}\n")
+    with pytest.raises(ValueError, match="no block for env 'CTROCT-Coords-v1'"):
+        load_config("ppo", "CTROCT-Coords-v1", file)
 
 
 def test_importing_the_package_and_the_cli_never_imports_torch_or_ray():
@@ -153,7 +153,7 @@ def test_importing_the_package_and_the_cli_never_imports_torch_or_ray():
         "cli.build_parser(); import agents.evaluate, agents.config; "
         "import ctr_oct_env.agents.benchmark, ctr_oct_env.agents.sweep; "
         "import ctr_oct_env.agents.across_runs, ctr_oct_env.agents.distributed; "
-        "gym.make('CTROCT-Coords-v0').reset(seed=0); "
+        "gym.make('CTROCT-Coords-v1').reset(seed=0); "
         "heavy = [m for m in ('torch', 'stable_baselines3', 'ray', 'rliable', 'optuna') "
         "if m in sys.modules]; assert not heavy, heavy"
     )
@@ -192,7 +192,7 @@ def test_the_best_model_is_selected_on_the_plain_env(vec_env, tmp_path):
     from ctr_oct_env.agents.config import EVAL_CALLBACK_SEED_OFFSET
     from ctr_oct_env.agents.train import _vecnormalize, make_vec, selection_env
 
-    cfg = tiny("ppo", "CTROCT-Coords-v0", vec_env=vec_env)
+    cfg = tiny("ppo", "CTROCT-Coords-v1", vec_env=vec_env)
     assert cfg.wrapper is not None  # the shipped PPO config trains with TrueSuccessBonus
     train_env = _vecnormalize(cfg, make_vec(cfg, 2, 0, None, vec_env), training=True, stats=None)
     eval_env = selection_env(cfg)

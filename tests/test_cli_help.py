@@ -68,7 +68,7 @@ def test_evaluate_help_shows_its_defaults() -> None:
 def test_train_render_and_bridge_sim_help() -> None:
     train = _help("train")
     assert "Train a stable-baselines3 agent" in train
-    assert "(default: CTROCT-Coords-v0)" in train and "the algorithm (required)" in train
+    assert "(default: CTROCT-Coords-v1)" in train and "the algorithm (required)" in train
     render = _help("render")
     assert "--seed SEED episode seed: the start and the target (default: 0)" in render
     assert "--fps FPS GIF frames per second (default: 8.0)" in render
@@ -117,7 +117,7 @@ def test_table2_with_one_episode_prints_no_nan() -> None:
 
 
 def test_the_legend_reuses_the_reports_wording() -> None:
-    meta = {"policies": [{"name": n, "kind": "servo", "env_id": "CTROCT-Coords-v0"}
+    meta = {"policies": [{"name": n, "kind": "servo", "env_id": "CTROCT-Coords-v1"}
                          for n in ("servo", "servo-broyden", "servo-tuned")]}  # fmt: skip
     text = ev.legend(meta)
     assert "- servo-tuned: the servo with every parameter chosen by `ctr-oct sweep servo`" in text
@@ -160,7 +160,7 @@ def test_evaluate_prints_its_legend_and_notices(
     assert lines[1] == evaluation.COMPILE_NOTICE
     tables, legend = out.split("Policies:\n", 1)
     assert "| servo |" in tables and "- servo: the paper's visual servo" in legend
-    assert f"- run: PPO agent on CTROCT-Coords-v0 ({run / 'model.zip'})" in legend
+    assert f"- run: PPO agent on CTROCT-Coords-v1 ({run / 'model.zip'})" in legend
     assert "IQM: interquartile mean" in legend and "Straightness:" in legend
     report = (tmp_path / "eval" / "report.md").read_text()
     assert "- servo: the paper's visual servo" in report and ev.DEFINITIONS in report
@@ -183,7 +183,7 @@ def test_the_warm_up_changes_no_episode(tmp_path: Path, monkeypatch: pytest.Monk
 
 
 def test_the_action_error_says_out_of_range_actions_are_clipped() -> None:
-    env = gym.make("CTROCT-Coords-v0")
+    env = gym.make("CTROCT-Coords-v1")
     env.reset(seed=0)
     env.step(np.array([5.0, 5.0], dtype=np.float32))  # accepted: clipped to the Box
     with pytest.raises(ValueError, match="outside are clipped"):

@@ -23,8 +23,8 @@ EPISODES, STEPS = 3, 25
 
 
 def test_dataset_ids_follow_minaris_syntax() -> None:
-    assert dataset.default_dataset_id("servo", "CTROCT-Coords-v0") == "ctroct/coords/servo-v0"
-    assert dataset.default_dataset_id("runs/My_PPO/", "CTROCT3D-Goal-v0") == (
+    assert dataset.default_dataset_id("servo", "CTROCT-Coords-v1") == "ctroct/coords/servo-v0"
+    assert dataset.default_dataset_id("runs/My_PPO/", "CTROCT3D-Goal-v1") == (
         "ctroct/3d-goal/my-ppo-v0"
     )
 
@@ -43,7 +43,7 @@ def test_a_servo_dataset_trains_a_bc_policy_the_harness_evaluates(
     loaded = dataset.load("ctroct/coords/servo-v0", out)
     meta = dataset.metadata(loaded)
     seeds = split_seeds("validation", EPISODES)
-    assert meta["policy"] == "servo" and meta["env_id"] == "CTROCT-Coords-v0"
+    assert meta["policy"] == "servo" and meta["env_id"] == "CTROCT-Coords-v1"
     assert meta["seed_split"] == "validation" and meta["seeds"] == seeds
     assert min(seeds) >= VALIDATION_SEED > HELD_OUT_SEED  # never the test seeds
     assert meta["success_rate"] == pytest.approx(meta["successes"] / EPISODES)

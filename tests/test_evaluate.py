@@ -91,7 +91,7 @@ def test_per_sample_conditions_hold_the_sample_and_name_bad_ones(tmp_path):
             ev.env_config(None, bad)
     _, res = ev.evaluate(policies=["servo"], episodes=2, plots=False, progress=False,
                          conditions=("randomized:grape",), out=tmp_path / "a")  # fmt: skip
-    env = gym.make("CTROCT-Coords-v0", config=ev.env_config(None, "randomized:grape"))
+    env = gym.make("CTROCT-Coords-v1", config=ev.env_config(None, "randomized:grape"))
     env.reset(seed=HELD_OUT_SEED)
     assert env.unwrapped.sim.config.sample.name == "grape"
     assert len(res["results"]["randomized:grape"]["servo"]) == 2
@@ -135,7 +135,7 @@ def test_one_failing_episode_is_reported_and_does_not_sink_the_run(where, tmp_pa
     assert agg["failures"] == 1 + sum(o.record.failure for o in ran)
     rows = json.loads((tmp_path / "episodes.json").read_text())
     assert rows[1]["error"] == "RuntimeError: simulated crash"
-    plain = [evaluation.run_episode(gym.make("CTROCT-Coords-v0"), _servo(), s) for s in (
+    plain = [evaluation.run_episode(gym.make("CTROCT-Coords-v1"), _servo(), s) for s in (
         HELD_OUT_SEED, HELD_OUT_SEED + 2)]  # fmt: skip
     assert [o.record.final_error_um for o in ran] == [r.final_error_um for r in plain]
 
@@ -143,7 +143,7 @@ def test_one_failing_episode_is_reported_and_does_not_sink_the_run(where, tmp_pa
 def _servo():
     from ctr_oct_env.baselines.servos import make_servo
 
-    return make_servo("servo", gym.make("CTROCT-Coords-v0"))
+    return make_servo("servo", gym.make("CTROCT-Coords-v1"))
 
 
 @pytest.mark.parametrize("name", ["servo", "ppo", "pixel"])
@@ -178,9 +178,9 @@ def _zip_without_data(path):
         (["--policies", "servo", "dqn"], "unknown policy 'dqn'"),
         (["--env", "CTROCT-Foo-v0"], "unknown env 'CTROCT-Foo-v0'"),
         (["--policies", "runs/none/model.zip"], "model file runs/none/model.zip not found"),
-        (["--policies", "pixel", "--env", "CTROCT-Coords-v0"], "trained on observations Box"),
-        (["--policies", "sac", "--env", "CTROCT-Image-v0"], "but CTROCT-Image-v0 gives"),
-        (["--policies", "servo", "--env", "CTROCT-Image-v0"], "needs CTROCT-Coords-v0"),
+        (["--policies", "pixel", "--env", "CTROCT-Coords-v1"], "trained on observations Box"),
+        (["--policies", "sac", "--env", "CTROCT-Image-v1"], "but CTROCT-Image-v1 gives"),
+        (["--policies", "servo", "--env", "CTROCT-Image-v1"], "needs CTROCT-Coords-v1"),
         (["--episodes", "0"], "--episodes must be at least 1"),
         (["--tolerance-um", "-5"], "tolerance_um"),
         (["--policies", "BAD"], "not a stable-baselines3 model file"),

@@ -23,7 +23,7 @@ def test_same_seeds_same_numbers_and_bench_time_beside_iterations() -> None:
     env = gym.make(ev.ENV_ID)
     servo = VisualServo3DPolicy.from_env(env, gain=ev.SERVO_3D_GAINS["servo3d"])
     obs, info = env.reset(seed=HELD_OUT_SEED)
-    steps, done, bench_s = 0, False, 0.0
+    steps, done, bench_s = 0, False, info["bench_s"]  # -v1 charges the start's search scan
     while not done:
         action, _ = servo.predict(obs, episode_start=np.array([steps == 0]))
         obs, _, terminated, truncated, info = env.step(action)
@@ -57,11 +57,11 @@ def test_ctr_oct_evaluate_runs_the_3d_protocol_and_refuses_2d_options(capsys) ->
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--env", "CTROCT3D-Coords-v0", "--policies", "servo"],
-         "policy 'servo' observes CTROCT-Coords-v0, a 2-D id; the 3-D evaluation runs servo3d"),
-        (["--env", "CTROCT3D-Goal-v0"],
-         "policy 'servo3d' observes CTROCT3D-Coords-v0, not CTROCT3D-Goal-v0"),
-        (["--env", "CTROCT3D-Coords-v0", "--seeds", "3"],
+        (["--env", "CTROCT3D-Coords-v1", "--policies", "servo"],
+         "policy 'servo' observes CTROCT-Coords-v1, a 2-D id; the 3-D evaluation runs servo3d"),
+        (["--env", "CTROCT3D-Goal-v1"],
+         "policy 'servo3d' observes CTROCT3D-Coords-v1, not CTROCT3D-Goal-v1"),
+        (["--env", "CTROCT3D-Coords-v1", "--seeds", "3"],
          "takes --policies, --episodes, --split and"),
     ],
 )  # fmt: skip

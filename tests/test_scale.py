@@ -57,7 +57,7 @@ def test_tuned_servo_is_a_frozen_preset_with_its_own_gain() -> None:
     tuned = SERVOS["servo-tuned"]
     assert "gain" in tuned and tuned["gain"] != PAPER_GAIN
     assert "servo-tuned" not in GAIN_VARIANTS and "servo" in GAIN_VARIANTS
-    env = gym.make("CTROCT-Coords-v0")
+    env = gym.make("CTROCT-Coords-v1")
     assert make_servo("servo-tuned", env).config.gain == tuned["gain"]
     assert make_servo("servo-tuned", env, gain=0.2).config.gain == 0.2
     assert make_servo("servo", env).config.gain == PAPER_GAIN
@@ -149,7 +149,7 @@ def test_sweep_of_the_3d_servo_writes_a_preset_the_3d_registry_reads(ray_env, tm
     Servo3DConfig(**yaml.safe_load(text))  # the format of configs/servo3d_tuned.yaml
     info = json.loads((out / "sweep.json").read_text())
     assert info["tuning_seeds"] == "500000-500001" and info["context"]["env_id"] == (
-        "CTROCT3D-Coords-v0"
+        "CTROCT3D-Coords-v1"
     )
 
 
@@ -166,7 +166,7 @@ def _spec(tmp_path: Path, agents: list[dict], seeds: list[int]) -> Path:
 def _tiny_sac(tmp_path: Path) -> Path:
     from ctr_oct_env.agents.config import load_config
 
-    cfg = load_config("sac", "CTROCT-Coords-v0", n_timesteps=128)
+    cfg = load_config("sac", "CTROCT-Coords-v1", n_timesteps=128)
     cfg.vec_env, cfg.n_envs, cfg.eval_freq, cfg.eval_episodes = "dummy", 1, 128, 1
     cfg.hyperparameters["learning_starts"] = 64
     file = tmp_path / "sac_tiny.yaml"
@@ -317,7 +317,7 @@ def _record(agent: str, seed: int, success: float, error: float, steps: float) -
 
 @pytest.mark.slow
 def test_rliable_aggregates_over_runs(tmp_path) -> None:
-    spec = benchmark.Spec("t", [benchmark.AgentEntry("ppo", "ppo", "CTROCT-Coords-v0")],
+    spec = benchmark.Spec("t", [benchmark.AgentEntry("ppo", "ppo", "CTROCT-Coords-v1")],
                           [0, 1, 2, 3], conditions=["nominal"], servos=["servo"])  # fmt: skip
     records = [_record("ppo", s, 1.0, e, 10) for s, e in enumerate([10, 12, 14, 100])]
     servos = [_record("servo", 0, 0.98, 24, 36)]

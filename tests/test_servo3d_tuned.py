@@ -81,7 +81,7 @@ def test_a_servo3d_trial_scores_on_3d_tuning_seeds(monkeypatch) -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"env_id": "CTROCT-Coords-v0"}, "the 3-D servo reads CTROCT3D-Coords-v0"),
+        ({"env_id": "CTROCT-Coords-v1"}, "the 3-D servo reads CTROCT3D-Coords-v1"),
         ({"task": "x"}, "--task"),
     ],
 )
@@ -97,7 +97,7 @@ def test_bench_lost_sweeps_on_tuning_seeds_and_rates_on_the_split(monkeypatch) -
 
     versions: set[int] = set()
 
-    def fake(protocol, config, seed, version=0, **tracker):
+    def fake(protocol, config, seed, version=1, **tracker):
         calls.append((protocol, config, seed, bool(tracker)))
         versions.add(version)
         return []
@@ -105,7 +105,7 @@ def test_bench_lost_sweeps_on_tuning_seeds_and_rates_on_the_split(monkeypatch) -
     monkeypatch.setattr(lost, "episode", fake)
     figures = lost.measure(quick=True, split="validation")
     assert figures["seed0"] == VALIDATION_SEED and figures["sweep_seed0"] == TUNING_SEED
-    assert versions == {0} and figures["version"] == 0
+    assert versions == {1} and figures["version"] == 1  # the latest version by default
     n_rows = 3 * len(lost.PROTOCOLS) * len(lost.CONFIGS)
     rows, sweep = calls[:n_rows], calls[n_rows:]
     assert {s for *_, s, _ in rows} == {VALIDATION_SEED + i for i in range(3)}
@@ -114,7 +114,7 @@ def test_bench_lost_sweeps_on_tuning_seeds_and_rates_on_the_split(monkeypatch) -
     calls.clear()
     assert lost.measure(quick=True)["seed0"] == lost.HELD_OUT_SEED  # the published: test
     versions.clear()
-    assert lost.measure(quick=True, version=1)["version"] == 1 and versions == {1}  # -v1 episodes
+    assert lost.measure(quick=True, version=0)["version"] == 0 and versions == {0}  # -v0 episodes
 
 
 def test_bench_split_is_refused_where_it_does_not_apply() -> None:

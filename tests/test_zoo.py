@@ -29,11 +29,11 @@ if importlib.util.find_spec("rl_zoo3") is None:  # not imported here: on import 
     pytest.skip("rl_zoo3 is not installed", allow_module_level=True)  # gymnasium's TimeLimit
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "agents"
 TINY = {  # file: (zoo algo, env id, -params that make it short)
-    "ppo_coords.yaml": ("ppo", "CTROCT-Coords-v0", ["n_steps:64", "batch_size:64"]),
-    "sac_coords.yaml": ("sac", "CTROCT-Coords-v0", ["learning_starts:64"]),
-    "td3_coords.yaml": ("td3", "CTROCT-Coords-v0", ["learning_starts:64"]),
-    "sac_her_goal.yaml": ("sac", "CTROCT-Goal-v0", ["learning_starts:64"]),
-    "ppo_image.yaml": ("ppo", "CTROCT-Image-v0", ["n_steps:32", "batch_size:64"]),
+    "ppo_coords.yaml": ("ppo", "CTROCT-Coords-v1", ["n_steps:64", "batch_size:64"]),
+    "sac_coords.yaml": ("sac", "CTROCT-Coords-v1", ["learning_starts:64"]),
+    "td3_coords.yaml": ("td3", "CTROCT-Coords-v1", ["learning_starts:64"]),
+    "sac_her_goal.yaml": ("sac", "CTROCT-Goal-v1", ["learning_starts:64"]),
+    "ppo_image.yaml": ("ppo", "CTROCT-Image-v1", ["n_steps:32", "batch_size:64"]),
 }
 
 
@@ -81,11 +81,11 @@ def test_every_shipped_config_trains_under_rl_zoo3(name, tmp_path) -> None:
 
 
 def test_zoo_run_evaluates_with_its_statistics(ppo_run, tmp_path, capsys) -> None:
-    stats = ppo_run / "CTROCT-Coords-v0" / "vecnormalize.pkl"
+    stats = ppo_run / "CTROCT-Coords-v1" / "vecnormalize.pkl"
     assert stats.is_file()
     spec = resolve_policy(str(ppo_run))
     assert spec.stats == stats and spec.meta["algo"] == "ppo"
-    env = gym.make("CTROCT-Coords-v0")
+    env = gym.make("CTROCT-Coords-v1")
     policy = build_policy(spec, env)
     with stats.open("rb") as f:
         saved = pickle.load(f)
@@ -97,30 +97,30 @@ def test_zoo_run_evaluates_with_its_statistics(ppo_run, tmp_path, capsys) -> Non
     argv = ["evaluate", "--policies", str(ppo_run), "--episodes", "2", "--nominal-only",
             "--no-progress", "--out", str(tmp_path / "eval")]  # fmt: skip
     assert cli.main(argv) == 0
-    assert "| CTROCT-Coords-v0_1 |" in capsys.readouterr().out
+    assert "| CTROCT-Coords-v1_1 |" in capsys.readouterr().out
 
 
 def test_zoo_run_without_its_statistics_is_refused(ppo_run, tmp_path, capsys) -> None:
     run = tmp_path / ppo_run.name
     shutil.copytree(ppo_run, run)
-    shutil.copy(run / "CTROCT-Coords-v0.zip", run / "best_model.zip")
+    shutil.copy(run / "CTROCT-Coords-v1.zip", run / "best_model.zip")
     best = ["evaluate", "--policies", str(run / "best_model.zip"), "--out", str(tmp_path / "e")]
     assert cli.main(best) == 2
     assert "keeps only the final model's VecNormalize statistics" in capsys.readouterr().err
-    (run / "CTROCT-Coords-v0" / "vecnormalize.pkl").unlink()
+    (run / "CTROCT-Coords-v1" / "vecnormalize.pkl").unlink()
     assert cli.main(["evaluate", "--policies", str(run), "--out", str(tmp_path / "e")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "refusing to evaluate it without its statistics" in err[0]
 
 
 def test_ctr_oct_train_reads_the_keys_rl_zoo3_reads(tmp_path) -> None:
-    ppo = load_config("ppo", "CTROCT-Coords-v0")
+    ppo = load_config("ppo", "CTROCT-Coords-v1")
     assert ppo.wrapper == "ctr_oct_env.agents.wrappers.TrueSuccessBonus"
     assert ppo.env_kwargs == {"task": "xy"}
-    her = load_config("sac-her", "CTROCT-Goal-v0")
+    her = load_config("sac-her", "CTROCT-Goal-v1")
     assert her.hyperparameters["replay_buffer_class"] == "HerReplayBuffer"
     assert her.hyperparameters["replay_buffer_kwargs"]["copy_info_dict"] is True
-    pixel = load_config("ppo", "CTROCT-Image-v0")
+    pixel = load_config("ppo", "CTROCT-Image-v1")
     assert pixel.policy == "ctr_oct_env.agents.policies.SmallCNNPolicy"
     parsed = zoo_literal("dict(net_arch=[64, 64], activation_fn=nn.ReLU)", "policy_kwargs")
     assert parsed == {"net_arch": [64, 64], "activation_fn": "relu"}
@@ -128,17 +128,17 @@ def test_ctr_oct_train_reads_the_keys_rl_zoo3_reads(tmp_path) -> None:
         zoo_literal("__import__('os').system('true')", "policy_kwargs")
     file = tmp_path / "zoo.yaml"
     file.write_text(
-        "CTROCT-Coords-v0:\n  policy: MlpPolicy\n"
+        "CTROCT-Coords-v1:\n  policy: MlpPolicy\n"
         "  normalize: dict(norm_obs=True, norm_reward=False)\n"
         "  policy_kwargs: dict(net_arch=[32], activation_fn=nn.Tanh)\n"
         "  env_wrapper: ctr_oct_env.agents.wrappers.TrueSuccessBonus\n"
     )
-    cfg = load_config("ppo", "CTROCT-Coords-v0", file)
+    cfg = load_config("ppo", "CTROCT-Coords-v1", file)
     assert cfg.normalize == {"norm_obs": True, "norm_reward": False}
     assert cfg.hyperparameters["policy_kwargs"] == {"net_arch": [32], "activation_fn": "tanh"}
     again = tmp_path / "again.yaml"
     again.write_text(cfg.to_zoo_yaml())  # what a run folder's config.yaml holds
-    assert load_config("ppo", "CTROCT-Coords-v0", again) == cfg
+    assert load_config("ppo", "CTROCT-Coords-v1", again) == cfg
     shipped = Path(ctr_oct_env.__file__).parent / "models" / "ppo_coords" / "config.yaml"
-    old = load_config("ppo", "CTROCT-Coords-v0", shipped)  # the older ctr_oct.wrapper form
+    old = load_config("ppo", "CTROCT-Coords-v1", shipped)  # the older ctr_oct.wrapper form
     assert old.wrapper == ppo.wrapper and old.env_kwargs == {"task": "xy"}

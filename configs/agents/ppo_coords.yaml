@@ -1,10 +1,10 @@
-# PPO on CTROCT-Coords-v0, task "xy" (rl-baselines3-zoo format).
-# ctr-oct train --algo ppo --env CTROCT-Coords-v0
-# rl-zoo3 reads the env block as is: python -m rl_zoo3.train --algo ppo --env CTROCT-Coords-v0 \
+# PPO on CTROCT-Coords-v1, task "xy" (rl-baselines3-zoo format).
+# ctr-oct train --algo ppo --env CTROCT-Coords-v1
+# rl-zoo3 reads the env block as is: python -m rl_zoo3.train --algo ppo --env CTROCT-Coords-v1 \
 #   --gym-packages ctr_oct_env -conf <this file> --seed 0 --eval-freq 20000 --eval-episodes 50
 # The ctr_oct block (ignored by rl-zoo3) holds ctr-oct train's seed and cadences only.
 # 16 envs of the native vector env x 128 steps = 2048 transitions per PPO update.
-CTROCT-Coords-v0:
+CTROCT-Coords-v1:
   n_envs: 16
   n_timesteps: !!float 1.5e5
   policy: MlpPolicy

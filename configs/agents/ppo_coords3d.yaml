@@ -1,10 +1,10 @@
-# PPO on CTROCT3D-Coords-v0, the 3-D task (docs/3d.md) (rl-baselines3-zoo format).
-# ctr-oct train --algo ppo --env CTROCT3D-Coords-v0
+# PPO on CTROCT3D-Coords-v1, the 3-D task (docs/3d.md) (rl-baselines3-zoo format).
+# ctr-oct train --algo ppo --env CTROCT3D-Coords-v1
 # 8 in-process envs x 256 steps = 2048 transitions per PPO update, as the 2-D config.
 # BenchTimeCost charges each step its bench time (1 per s, training only), and gamma 0.95, as
 # the 3-D SAC config: with the 2-D config's TrueSuccessBonus and gamma 0.97 PPO reached 3 % on
 # its evaluations in 60,000 steps (episodes ending out_of_volume), with these 100 % by 100,000.
-CTROCT3D-Coords-v0:
+CTROCT3D-Coords-v1:
   n_envs: 8
   n_timesteps: 200000
   policy: MlpPolicy

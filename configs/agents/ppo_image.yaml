@@ -1,15 +1,15 @@
-# PPO from pixels on CTROCT-Image-v0, task "xy" (rl-baselines3-zoo format), trained under domain
+# PPO from pixels on CTROCT-Image-v1, task "xy" (rl-baselines3-zoo format), trained under domain
 # randomization (the "randomized" preset: robot, stages, probe, sample preset and the image's
 # appearance, issue 11), so that it transfers across samples and instruments.
 # A small CoordConv CNN (SmallCNNPolicy = CnnPolicy with ctr_oct_env.agents.policies.SmallCNN)
 # keeps the zip under 1 MB; ctr-oct train first fits its convolutions to the true tip and target
 # positions (ctr_oct.pretrain, ground truth in training only), then PPO trains end to end.
-# ctr-oct train --algo ppo --env CTROCT-Image-v0
-# rl-zoo3 reads the env block as is: python -m rl_zoo3.train --algo ppo --env CTROCT-Image-v0 \
+# ctr-oct train --algo ppo --env CTROCT-Image-v1
+# rl-zoo3 reads the env block as is: python -m rl_zoo3.train --algo ppo --env CTROCT-Image-v1 \
 #   --gym-packages ctr_oct_env -conf <this file> --seed 0 --eval-freq 20000 --eval-episodes 30
 # rl-zoo3 has no encoder pretraining: under it this agent trains from a random encoder. The
 # ctr_oct block (ignored by rl-zoo3) holds that pretraining, the seed and cadences.
-CTROCT-Image-v0:
+CTROCT-Image-v1:
   n_envs: 2
   n_timesteps: !!float 3e5
   policy: ctr_oct_env.agents.policies.SmallCNNPolicy

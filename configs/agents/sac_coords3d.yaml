@@ -1,9 +1,9 @@
-# SAC on CTROCT3D-Coords-v0, the 3-D task (docs/3d.md) (rl-baselines3-zoo format).
-# ctr-oct train --algo sac --env CTROCT3D-Coords-v0
+# SAC on CTROCT3D-Coords-v1, the 3-D task (docs/3d.md) (rl-baselines3-zoo format).
+# ctr-oct train --algo sac --env CTROCT3D-Coords-v1
 # 4 in-process envs; train_freq 1 x 4 envs = 4 transitions per gradient step, the 2-D
 # config's update-to-data ratio (1 gradient step per 4 transitions). BenchTimeCost charges each
 # step its bench time (1 per s, training only): the evaluation counts bench time beside iterations.
-CTROCT3D-Coords-v0:
+CTROCT3D-Coords-v1:
   n_envs: 4
   n_timesteps: 40000
   policy: MlpPolicy

@@ -1,12 +1,12 @@
-# SAC + hindsight experience replay on CTROCT-Goal-v0, task "xy" (rl-baselines3-zoo format).
+# SAC + hindsight experience replay on CTROCT-Goal-v1, task "xy" (rl-baselines3-zoo format).
 # The replay buffer is HerReplayBuffer with copy_info_dict=True: the Goal env's failure penalty
 # reads info["failure"] (ctr-oct train --algo sac-her also enforces both).
 # No VecNormalize: HER recomputes rewards from stored goals, which must stay unnormalized.
-# ctr-oct train --algo sac-her --env CTROCT-Goal-v0
-# rl-zoo3 reads the env block as is: python -m rl_zoo3.train --algo sac --env CTROCT-Goal-v0 \
+# ctr-oct train --algo sac-her --env CTROCT-Goal-v1
+# rl-zoo3 reads the env block as is: python -m rl_zoo3.train --algo sac --env CTROCT-Goal-v1 \
 #   --gym-packages ctr_oct_env -conf <this file> --seed 0 --eval-freq 5000 --eval-episodes 30
 # The ctr_oct block (ignored by rl-zoo3) holds ctr-oct train's seed and cadences only.
-CTROCT-Goal-v0:
+CTROCT-Goal-v1:
   n_envs: 2
   n_timesteps: !!float 1e5
   policy: MultiInputPolicy

@@ -1,9 +1,9 @@
-# TD3 on CTROCT-Coords-v0, task "xy" (rl-baselines3-zoo format).
-# ctr-oct train --algo td3 --env CTROCT-Coords-v0
-# rl-zoo3 reads the env block as is: python -m rl_zoo3.train --algo td3 --env CTROCT-Coords-v0 \
+# TD3 on CTROCT-Coords-v1, task "xy" (rl-baselines3-zoo format).
+# ctr-oct train --algo td3 --env CTROCT-Coords-v1
+# rl-zoo3 reads the env block as is: python -m rl_zoo3.train --algo td3 --env CTROCT-Coords-v1 \
 #   --gym-packages ctr_oct_env -conf <this file> --seed 0 --eval-freq 5000 --eval-episodes 30
 # The ctr_oct block (ignored by rl-zoo3) holds ctr-oct train's seed and cadences only.
-CTROCT-Coords-v0:
+CTROCT-Coords-v1:
   n_envs: 2
   n_timesteps: !!float 1e5
   policy: MlpPolicy

@@ -2,10 +2,10 @@
 # task xy, the shipped configs (configs/agents/); every run's best model on 100 held-out episodes
 # per condition, next to the paper's servo and the tuned servo on the same episodes.
 name: default
-description: PPO and SAC on CTROCT-Coords-v0, 5 seeds each, task xy
+description: PPO and SAC on CTROCT-Coords-v1, 5 seeds each, task xy
 agents:
-  - {name: ppo, algo: ppo, env: CTROCT-Coords-v0}
-  - {name: sac, algo: sac, env: CTROCT-Coords-v0}
+  - {name: ppo, algo: ppo, env: CTROCT-Coords-v1}
+  - {name: sac, algo: sac, env: CTROCT-Coords-v1}
 seeds: [0, 1, 2, 3, 4]
 tasks: [xy]
 episodes: 100

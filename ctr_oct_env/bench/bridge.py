@@ -37,6 +37,7 @@ from ctr_oct_env.bridge import (
     SimBenchConfig,
 )
 from ctr_oct_env.envs import EnvConfig
+from ctr_oct_env.registration import latest
 from ctr_oct_env.seeds import HELD_OUT_SEED
 from ctr_oct_env.tasks import Errors, PositioningTask
 
@@ -61,8 +62,8 @@ def load_policy(name: str, config: EnvConfig) -> tuple[Any, str]:
     """(policy object, env id it reads) for a servo variant, a shipped agent or a model path."""
     from ctr_oct_env.agents.loading import build_policy, resolve_policy
 
-    spec = resolve_policy(name)
-    return build_policy(spec, gym.make(spec.env_id, config=config)), spec.env_id
+    env_id = latest(resolve_policy(name).env_id)
+    return build_policy(resolve_policy(name), gym.make(env_id, config=config)), env_id
 
 
 # -- one episode over the bridge, for the command line --

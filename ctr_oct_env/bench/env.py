@@ -17,7 +17,7 @@ from collections.abc import Callable
 import gymnasium as gym
 import numpy as np
 
-from ctr_oct_env.registration import ENV_IDS
+from ctr_oct_env.registration import ENV_IDS_V1 as ENV_IDS  # the latest version
 
 NATIVE_N = (1, 4, 16, 64)
 SUBPROC_N = 2

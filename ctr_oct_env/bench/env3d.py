@@ -1,7 +1,7 @@
 """``ctr-oct bench env3d``: steps per second of the 3-D envs on this machine (docs/3d.md).
 
 Single envs (``gym.make``) of each 3-D id and, in the same run as the reference, the 2-D
-``CTROCT-Coords-v0``; compliant kinematics, the C-scan stack and the 3-D tracker, resets
+``CTROCT-Coords-v1``; compliant kinematics, the C-scan stack and the 3-D tracker, resets
 included; a warm-up builds the sample pool and compiles first. Actions follow the fixed smooth
 sweep of ``ctr-oct bench env``. Also the 3-D coordinate env as the native vector env
 (:mod:`ctr_oct_env.envs.vector3d`, N = 4 and 16 in one process) and in two worker processes
@@ -18,15 +18,15 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.bench.env import PROFILE_N, SUBPROC_N, _profile, _single, _vector
-from ctr_oct_env.registration import ENV3D_IDS
+from ctr_oct_env.registration import ENV3D_IDS_V1 as ENV3D_IDS  # the latest version
 
-REFERENCE = "CTROCT-Coords-v0"
+REFERENCE = "CTROCT-Coords-v1"
 NATIVE_N = (4, PROFILE_N)
 PROFILE_STAGES = ("physics", "draws", "images", "tracking", "resets", "env_layer")
 
 
 def _stack_ms(steps: int) -> float:
-    env = gym.make("CTROCT3D-Coords-v0")
+    env = gym.make("CTROCT3D-Coords-v1")
     env.reset(seed=0)
     sim = env.unwrapped.sim
     rng = np.random.default_rng(0)

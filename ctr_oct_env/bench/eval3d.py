@@ -22,8 +22,8 @@ def publish(fig: dict) -> dict[str, str]:
     from ctr_oct_env.evaluation import markdown_table
 
     head = (f"{fig['episodes']} held-out episodes of the 3-D task per policy and condition, "
-            "each policy on the id it observes (`CTROCT3D-Coords-v0`, the pixel agent "
-            f"`CTROCT3D-Image-v0`; seeds from {HELD_OUT_SEED}, the same starts and targets for "
+            "each policy on the id it observes (`CTROCT3D-Coords-v1`, the pixel agent "
+            f"`CTROCT3D-Image-v1`; seeds from {HELD_OUT_SEED}, the same starts and targets for "
             "every policy), "
             "ξ = the default tolerance. Success: reached on the tracked error and the true "
             "3-D error within ξ. Bench time: stage motion and C-scan acquisitions on the "

@@ -1,13 +1,13 @@
 """``ctr-oct bench lost``: how often the tracker's lost flag is wrong, over many episodes.
 
 Every frame compares the tracker's output (``Measurement.track``) with the simulator's truth
-(``Measurement.tip_px``) on ``CTROCT-Coords-v0`` episodes (``--env-version 1``: ``-v1``, whose
-episodes do not end when the true tip leaves the field), nominal and with domain
-randomization (``config="randomized"``). The rates are measured on the seeds of a split
-(``split``, ``ctr-oct bench lost --split``: test, 1,000,000 + i, the published figures, by
-default; validation, 2,000,000 + i, to confirm a threshold decision before publishing); the
-threshold sweep (one of the tracker's lost thresholds moved at a time, :data:`SWEEP`), which is
-where the thresholds are chosen, always runs on tuning seeds (500,000 + i), never on test seeds.
+(``Measurement.tip_px``) on ``CTROCT-Coords-v1`` episodes (which do not end when the true tip
+leaves the field; ``--env-version 0``: ``-v0``'s), nominal and with domain randomization
+(``config="randomized"``). The rates are measured on the seeds of a split (``split``, ``ctr-oct
+bench lost --split``: test, 1,000,000 + i, the published figures, by default; validation,
+2,000,000 + i, to confirm a threshold decision before publishing); the threshold sweep (one of
+the tracker's lost thresholds moved at a time, :data:`SWEEP`), which is where the thresholds are
+chosen, always runs on tuning seeds (500,000 + i), never on test seeds.
 Protocols:
 
 - ``servo``: the paper's visual servo (gain 0.1, ξ = 30 µm) runs the env's episode to its end;
@@ -37,6 +37,7 @@ import ctr_oct_env  # noqa: F401  (registers the env ids)
 from ctr_oct_env.baselines import VisualServoPolicy
 from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.kinematics import KinematicsError
+from ctr_oct_env.registration import LATEST_VERSION
 from ctr_oct_env.seeds import HELD_OUT_SEED, SPLITS, TUNING_SEED
 from ctr_oct_env.simulator import Measurement, Simulator
 from ctr_oct_env.tracking import TrackerConfig
@@ -103,7 +104,7 @@ def env_config(config: str, **tracker: float) -> EnvConfig:
     return cfg
 
 
-def episode(protocol: str, config: str, seed: int, version: int = 0,
+def episode(protocol: str, config: str, seed: int, version: int = LATEST_VERSION,
             **tracker: float) -> list[Frame]:
     """The frames of one episode of ``protocol`` on ``config`` (see the module doc) of
     ``CTROCT-Coords-v<version>``, with the tracker fields ``tracker`` overridden (default:
@@ -171,7 +172,8 @@ def summarize(episodes: list[list[Frame]]) -> dict[str, float]:
     return out
 
 
-def measure(quick: bool = False, split: str = "test", version: int = 0) -> dict[str, object]:
+def measure(quick: bool = False, split: str = "test",
+            version: int = LATEST_VERSION) -> dict[str, object]:
     """Episodes per (protocol, config): 250 servo, 250 random, 100 stress (``quick``: 3 each),
     on the seeds of ``split`` (test, validation or tuning) of env ``version``; the threshold
     sweep on tuning seeds."""

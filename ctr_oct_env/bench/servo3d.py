@@ -1,6 +1,6 @@
 """``ctr-oct bench servo3d``: the paper's Table II protocol in 3-D, for the generalised servo.
 
-Rows (λ, ξ), each on the same held-out starts and targets of ``CTROCT3D-Coords-v0`` (the env's
+Rows (λ, ξ), each on the same held-out starts and targets of ``CTROCT3D-Coords-v1`` (the env's
 tolerance set to the row's ξ, so the stop rule and the success test agree):
 
 - λ = 0.1, ξ = 30 µm: the paper's gain at the default tolerance;
@@ -29,7 +29,7 @@ ROWS = ((0.1, 30.0), (0.3, 30.0), (0.6, 30.0), (0.3, 100.0), (0.3, 10.0))
 def run_row(gain: float, tolerance_um: float, episodes: int, seed0: int = HELD_OUT_SEED
             ) -> list[dict]:
     """Episodes of the servo at (λ, ξ); one info dict (last step, ``steps`` added) each."""
-    env = gym.make("CTROCT3D-Coords-v0", config={"task": {"tolerance_um": tolerance_um}})
+    env = gym.make("CTROCT3D-Coords-v1", config={"task": {"tolerance_um": tolerance_um}})
     out = []
     for i in range(episodes):
         servo = VisualServo3DPolicy.from_env(env, gain=gain, tolerance_um=tolerance_um)

@@ -1,6 +1,6 @@
 """``ctr-oct bench tracking3d``: accuracy and lost rates of the 3-D tracker (docs/3d.md).
 
-Episodes of ``CTROCT3D-Coords-v0`` driven by uniform random actions (each input's full step,
+Episodes of ``CTROCT3D-Coords-v1`` driven by uniform random actions (each input's full step,
 the hardest motion the env allows), held-out seeds, for several C-scan settings (slices ×
 pitch). Per step: tracked − true tip per axis (µm; image X, image Y, plane normal) on frames
 not flagged lost, the lost rate, the *wrong-track* rate (not lost but more than
@@ -23,7 +23,7 @@ WRONG_UM = 50.0
 
 
 def _one(n: int, pitch_m: float, episodes: int) -> dict[str, float]:
-    env = gym.make("CTROCT3D-Coords-v0",
+    env = gym.make("CTROCT3D-Coords-v1",
                    config={"sim": {"volume": {"n_slices": n, "slice_spacing_m": pitch_m}}})
     rng = np.random.default_rng(0)
     errs, lost, wrong, imaging = [], [], [], []
@@ -94,7 +94,7 @@ def describe(fig: dict) -> str:
 def publish(fig: dict) -> dict[str, str]:
     from ctr_oct_env.evaluation import markdown_table
 
-    text = (f"{fig['episodes']} episodes per setting of `CTROCT3D-Coords-v0` under uniform "
+    text = (f"{fig['episodes']} episodes per setting of `CTROCT3D-Coords-v1` under uniform "
             "random actions (held-out seeds); errors are tracked − true tip on frames not "
             f"flagged lost; a wrong track is a frame not flagged lost with a 3-D error above "
             f"{WRONG_UM:.0f} µm. The first row is the default C-scan.\n\n"

@@ -57,10 +57,12 @@ from ctr_oct_env.bridge.transport import DEFAULT_HOST, Address, Endpoint, bench_
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.envs import EnvConfig, coords_observation, goal_observation, image_observation
 from ctr_oct_env.envs.base import joint_target, paper_joints  # noqa: F401 (re-exported)
-from ctr_oct_env.registration import MAX_EPISODE_STEPS
+from ctr_oct_env.registration import MAX_EPISODE_STEPS, PLANE_IDS, family
 from ctr_oct_env.tasks import PositioningTask, is_failure
 
-OBSERVATIONS = {"CTROCT-Coords-v0": "coords", "CTROCT-Goal-v0": "goal", "CTROCT-Image-v0": "image"}
+# by family: any version of the plane ids
+OBSERVATIONS = {"CTROCT-Coords": "coords", "CTROCT-Goal": "goal", "CTROCT-Image": "image"}
+
 class ControllerConfig(StrictModel):
     """Timeouts and limits of the controller node (ms)."""
 
@@ -94,11 +96,11 @@ class Controller:
         host: str = DEFAULT_HOST,
         on_record: Callable[[IterationRecord], None] | None = None,
     ) -> None:
-        if env_id not in OBSERVATIONS:
-            known = list(OBSERVATIONS)
+        if family(env_id) not in OBSERVATIONS or env_id not in PLANE_IDS:
+            known = [i for i in PLANE_IDS if family(i) in OBSERVATIONS]
             raise ValueError(f"the bridge builds observations of {known}, not {env_id!r}")
         self.policy = policy
-        self.kind = OBSERVATIONS[env_id]
+        self.kind = OBSERVATIONS[family(env_id)]
         self.config = config
         self.settings = settings or ControllerConfig()
         self.task = PositioningTask(config.task, config.sim.imaging)

@@ -1,4 +1,4 @@
-"""``CTROCT-Coords-v0``: positioning from NCC-tracked tip coordinates."""
+"""``CTROCT-Coords-v1``: positioning from NCC-tracked tip coordinates."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def coords_observation(
     tracked_error_um: np.ndarray,
     score: np.ndarray | float,
 ) -> np.ndarray:
-    """The ``CTROCT-Coords-v0`` observation from tracker outputs (batched over leading axes).
+    """The ``CTROCT-Coords-v1`` observation from tracker outputs (batched over leading axes).
 
     ``tracked_error_um`` is ``task.error_um(tracked_px, target_px)``; a bench controller builds
     the same observation from the same tracker outputs.
@@ -133,7 +133,7 @@ class CoordsEnv(CTROCTEnv):
     and ``reason`` on an end.
 
     ## Arguments
-    ``gym.make("CTROCT-Coords-v0", config=None, task=None, render_mode=None)``: ``config`` is an
+    ``gym.make("CTROCT-Coords-v1", config=None, task=None, render_mode=None)``: ``config`` is an
     :class:`~ctr_oct_env.envs.EnvConfig`, a mapping of overrides, a preset name (``"default"``,
     ``"randomized"``, ``"rigid"``) or a YAML path; ``task`` overrides
     ``config.task.task``; ``render_mode="rgb_array"`` draws the target, tracked tip and trail.

@@ -1,4 +1,4 @@
-"""``CTROCT3D-Coords-v0`` and ``CTROCT3D-Goal-v0``: 3-D positioning from the tracked tip."""
+"""``CTROCT3D-Coords-v1`` and ``CTROCT3D-Goal-v1``: 3-D positioning from the tracked tip."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def normalized(env: CTROCT3DEnv, point: np.ndarray) -> np.ndarray:
 
 def coords3d_observation(env: CTROCT3DEnv, tracked: np.ndarray, target: np.ndarray,
                          tracked_error_um: np.ndarray, score: float) -> np.ndarray:
-    """The ``CTROCT3D-Coords-v0`` observation (13,) from tracker outputs (see the env doc)."""
+    """The ``CTROCT3D-Coords-v1`` observation (13,) from tracker outputs (see the env doc)."""
     half_um = np.array([env.width_px, env.height_px]) / 2.0 * env.task.scale_um[:2]
     half_um = np.append(half_um, env.config.task.volume_half_um)
     v = np.concatenate([normalized(env, tracked), normalized(env, target),

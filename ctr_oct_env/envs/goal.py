@@ -1,4 +1,4 @@
-"""``CTROCT-Goal-v0``: goal-conditioned positioning for hindsight experience replay."""
+"""``CTROCT-Goal-v1``: goal-conditioned positioning for hindsight experience replay."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from ctr_oct_env.tasks import Errors, PositioningTask, is_failure
 def goal_observation(
     task: PositioningTask, tracked_px: np.ndarray, target_px: np.ndarray, score: float
 ) -> dict[str, np.ndarray]:
-    """The ``CTROCT-Goal-v0`` observation from tracker outputs."""
+    """The ``CTROCT-Goal-v1`` observation from tracker outputs."""
     tip = np.clip(normalized_px(task, tracked_px), -1, 1).astype(np.float32)
     return {
         "observation": np.append(tip, np.float32(np.clip(score, -1, 1))).astype(np.float32),
@@ -29,7 +29,7 @@ def goal_observation(
 class GoalEnv(CTROCTEnv):
     """The positioning task as a goal-conditioned env (SB3's ``HerReplayBuffer`` works with it).
 
-    Same task, actions, starts and ends as ``CTROCT-Coords-v0`` (see
+    Same task, actions, starts and ends as ``CTROCT-Coords-v1`` (see
     :class:`~ctr_oct_env.envs.coords.CoordsEnv`).
 
     ## Observation Space

@@ -1,4 +1,4 @@
-"""``CTROCT-Image-v0``: positioning from B-scan crops."""
+"""``CTROCT-Image-v1``: positioning from B-scan crops."""
 
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def fine_crop(frame: np.ndarray, target_px: np.ndarray, s: int) -> np.ndarray:
 def image_observation(
     frame: np.ndarray, target_px: np.ndarray, s: int, mark: np.ndarray | None = None
 ) -> np.ndarray:
-    """The ``CTROCT-Image-v0`` observation of one full B-scan (uint8, (3, s, s))."""
+    """The ``CTROCT-Image-v1`` observation of one full B-scan (uint8, (3, s, s))."""
     coarse = cv2.resize(frame, (s, s), interpolation=cv2.INTER_AREA)
     mark = target_mark(target_px, frame.shape, s) if mark is None else mark
     return np.stack([coarse, mark, fine_crop(frame, target_px, s)])
@@ -47,7 +47,7 @@ def image_observation(
 class ImageEnv(CTROCTEnv):
     """Move the CTR tip to a target, observing B-scan crops (pixels, no tracker coordinates).
 
-    Same task, actions, rewards, starts and ends as ``CTROCT-Coords-v0`` (see
+    Same task, actions, rewards, starts and ends as ``CTROCT-Coords-v1`` (see
     :class:`~ctr_oct_env.envs.coords.CoordsEnv`); only the observation differs. The NCC tracker
     still runs, for the lost-track end and for ``info``.
 

@@ -1,4 +1,4 @@
-"""``CTROCT3D-Image-v0``: 3-D positioning from the C-scan's slices and two scan maps (pixels)."""
+"""``CTROCT3D-Image-v1``: 3-D positioning from the C-scan's slices and two scan maps (pixels)."""
 
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def scan_views(roi: tuple[int, int, int, int], offsets_m: np.ndarray, target: np
 
 def image3d_observation(m: Measurement, target: np.ndarray, shape: tuple[int, int],
                         half_depth_m: float, s: int) -> np.ndarray:
-    """The ``CTROCT3D-Image-v0`` observation (n_slices + 3, s, s) uint8 of one iteration."""
+    """The ``CTROCT3D-Image-v1`` observation (n_slices + 3, s, s) uint8 of one iteration."""
     slices = [cv2.resize(np.ascontiguousarray(k), (s, s), interpolation=cv2.INTER_AREA)
               for k in m.stack]
     return np.concatenate([np.stack(slices), scan_views(m.roi, m.offsets_m, target, shape,
@@ -69,7 +69,7 @@ def image3d_observation(m: Measurement, target: np.ndarray, shape: tuple[int, in
 class Image3DEnv(CTROCT3DEnv):
     """Move the CTR tip to a target point in the volume, observing the C-scan (pixels).
 
-    Same task, actions, rewards, starts and ends as ``CTROCT3D-Coords-v0`` (see
+    Same task, actions, rewards, starts and ends as ``CTROCT3D-Coords-v1`` (see
     :class:`~ctr_oct_env.envs.coords3d.Coords3DEnv`); only the observation differs. The 3-D
     tracker still runs: it places the next C-scan (around the last tracked tip, as on the
     bench) and gives the lost-track end and ``info``. No extra acquisition: the agent sees the

@@ -1,6 +1,6 @@
 """Native vector envs: N CTROCT envs of one id stepped in one call (Gymnasium 1.x ``VectorEnv``).
 
-``gym.make_vec("CTROCT-Coords-v0", num_envs=N, vectorization_mode="vector_entry_point")`` (and
+``gym.make_vec("CTROCT-Coords-v1", num_envs=N, vectorization_mode="vector_entry_point")`` (and
 the same for the Image and Goal ids) builds a :class:`CTROCTVectorEnv`. Each sub-env is the
 id's own env class (its episode rules, seeds, domain randomization and observations); their
 simulators are stepped together by a :class:`~ctr_oct_env.batch.BatchSimulator`, whose compiled
@@ -228,19 +228,19 @@ def _seeds(seed: int | Sequence[int | None] | None, n: int) -> list[int | None]:
 
 
 class CoordsVectorEnv(CTROCTVectorEnv):
-    """``CTROCT-Coords-v0`` × N (see :class:`~ctr_oct_env.envs.coords.CoordsEnv`)."""
+    """``CTROCT-Coords-v1`` × N (see :class:`~ctr_oct_env.envs.coords.CoordsEnv`)."""
 
     env_class = CoordsEnv
 
 
 class ImageVectorEnv(CTROCTVectorEnv):
-    """``CTROCT-Image-v0`` × N (see :class:`~ctr_oct_env.envs.image.ImageEnv`)."""
+    """``CTROCT-Image-v1`` × N (see :class:`~ctr_oct_env.envs.image.ImageEnv`)."""
 
     env_class = ImageEnv
 
 
 class GoalVectorEnv(CTROCTVectorEnv):
-    """``CTROCT-Goal-v0`` × N (see :class:`~ctr_oct_env.envs.goal.GoalEnv`)."""
+    """``CTROCT-Goal-v1`` × N (see :class:`~ctr_oct_env.envs.goal.GoalEnv`)."""
 
     env_class = GoalEnv
 

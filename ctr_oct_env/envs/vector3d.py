@@ -1,6 +1,6 @@
 """Native vector envs of the 3-D ids: N envs stepped in one call (Gymnasium 1.x ``VectorEnv``).
 
-``gym.make_vec("CTROCT3D-Coords-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+``gym.make_vec("CTROCT3D-Coords-v1", num_envs=N, vectorization_mode="vector_entry_point")``
 (and the same for the Goal and Image ids) builds one of these: the 2-D vector env's episode handling
 (:class:`~ctr_oct_env.envs.vector.CTROCTVectorEnv`: same-step autoreset, ``reset_mask``,
 Gymnasium's vector ``info`` layout) over the 3-D envs, their simulators stepped together by a
@@ -34,19 +34,19 @@ class CTROCT3DVectorEnv(CTROCTVectorEnv):
 
 
 class Coords3DVectorEnv(CTROCT3DVectorEnv):
-    """``CTROCT3D-Coords-v0`` × N (see :class:`~ctr_oct_env.envs.coords3d.Coords3DEnv`)."""
+    """``CTROCT3D-Coords-v1`` × N (see :class:`~ctr_oct_env.envs.coords3d.Coords3DEnv`)."""
 
     env_class = Coords3DEnv
 
 
 class Goal3DVectorEnv(CTROCT3DVectorEnv):
-    """``CTROCT3D-Goal-v0`` × N (see :class:`~ctr_oct_env.envs.coords3d.Goal3DEnv`)."""
+    """``CTROCT3D-Goal-v1`` × N (see :class:`~ctr_oct_env.envs.coords3d.Goal3DEnv`)."""
 
     env_class = Goal3DEnv
     compute_reward = GoalVectorEnv.compute_reward  # the sub-envs' batched rule
 
 
 class Image3DVectorEnv(CTROCT3DVectorEnv):
-    """``CTROCT3D-Image-v0`` × N (see :class:`~ctr_oct_env.envs.image3d.Image3DEnv`)."""
+    """``CTROCT3D-Image-v1`` × N (see :class:`~ctr_oct_env.envs.image3d.Image3DEnv`)."""
 
     env_class = Image3DEnv
