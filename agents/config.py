@@ -54,6 +54,7 @@ RUN_KEYS = (  # the ctr_oct block; env_kwargs and wrapper are read there too (ol
     "eval_episodes",
     "checkpoint_freq",
     "vec_env",
+    "residual",
 )
 
 # Seed ranges: ctr_oct_env.seeds (training seed < EVAL_CALLBACK_SEED_OFFSET, checkpoint
@@ -80,6 +81,7 @@ class TrainConfig:
     eval_episodes: int = 20
     checkpoint_freq: int = 25_000  # in total env steps
     vec_env: str = "native"  # "native" (batched), "subproc" or "dummy"
+    residual: dict[str, Any] | None = None  # the agent as the servo's residual (agents.residual)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -216,6 +218,16 @@ def load_config(
         cfg.wrapper = wrapper_path(cfg.wrapper)
     except ValueError as err:
         raise ValueError(f"{file}: {err}") from None
+    if cfg.residual is not None:
+        from ctr_oct_env.agents.residual import residual_settings
+
+        if family(env_id) != "CTROCT-Coords":
+            raise ValueError(f"{file}: a residual agent acts on the servo of CTROCT-Coords, "
+                             f"not {env_id}")  # fmt: skip
+        try:
+            cfg.residual = residual_settings(cfg.residual)
+        except ValueError as err:
+            raise ValueError(f"{file}: {err}") from None
     if cfg.vec_env not in VEC_ENVS:
         raise ValueError(f"{file}: vec_env must be one of {VEC_ENVS}, not {cfg.vec_env!r}")
     if not 0 <= cfg.seed < EVAL_CALLBACK_SEED_OFFSET:

@@ -276,7 +276,7 @@ def policy_legend(meta: dict[str, Any]) -> str:
         what = SERVO_LEGEND.get(p["name"], "a servo variant")
         if p["kind"] == "agent":
             algo = str((p.get("meta") or {}).get("algo", "?")).upper()
-            what = f"{algo} agent on {p['env_id']} ({p['path']})"
+            what = f"{algo} agent trained on {p['env_id']} ({p['path']})"
         lines.append(f"- {p['name']}: {what}")
     return "Policies:\n" + "\n".join(lines) + "\n"
 

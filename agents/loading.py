@@ -246,10 +246,16 @@ def build_policy(spec: PolicySpec, env: gym.Env) -> Any:
         model = cls.load(str(spec.path), device="cpu", custom_objects=custom or None)
     except (zipfile.BadZipFile, KeyError, ValueError, RuntimeError, EOFError) as err:
         raise ValueError(f"cannot load {spec.path} as a {algo} model: {err}") from err
-    if not _same_space(model.observation_space, env.observation_space):
+    residual = (spec.meta.get("config") or {}).get("residual")
+    observed = env.observation_space
+    if residual is not None:  # the agent observes the env, the servo's command and its phase
+        from ctr_oct_env.agents.residual import augmented_space
+
+        observed = augmented_space(env.observation_space, env.action_space.shape[0])
+    if not _same_space(model.observation_space, observed):
         raise ValueError(
             f"model {spec.path} was trained on observations {_space_str(model.observation_space)}"
-            f" but {env_id} gives {_space_str(env.observation_space)}"
+            f" but {env_id} gives {_space_str(observed)}"
         )
     if not _same_space(model.action_space, env.action_space):
         raise ValueError(f"model {spec.path} has action space {model.action_space}, not 2-D")
@@ -258,4 +264,8 @@ def build_policy(spec: PolicySpec, env: gym.Env) -> Any:
         with spec.stats.open("rb") as f:
             normalizer = pickle.load(f)  # trusted files only (see the module docstring)
         normalizer.training = False
+    if residual is not None:
+        from ctr_oct_env.agents.residual import ResidualPolicy
+
+        return ResidualPolicy(AgentPolicy(model, normalizer), env, residual)
     return AgentPolicy(model, normalizer)

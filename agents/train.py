@@ -98,6 +98,21 @@ def algo_kwargs(cfg: TrainConfig) -> dict[str, Any]:
 
 def make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, kind: str,
              training: bool = True):  # fmt: skip
+    """``n_envs`` monitored envs seeded ``seed, seed + 1, ...`` as an SB3 ``VecEnv``, the agent
+    acting as the servo's residual if the config says so (:mod:`ctr_oct_env.agents.residual`).
+    See :func:`_make_vec`."""
+    venv = _make_vec(cfg, n_envs, seed, monitor_dir, kind, training)
+    if cfg.residual is None:
+        return venv
+    import gymnasium as gym
+
+    from ctr_oct_env.agents.residual import residual_vec_env
+
+    return residual_vec_env(venv, gym.make(cfg.env_id, **cfg.env_kwargs), cfg.residual)
+
+
+def _make_vec(cfg: TrainConfig, n_envs: int, seed: int, monitor_dir: str | None, kind: str,
+              training: bool = True):  # fmt: skip
     """``n_envs`` monitored envs seeded ``seed, seed + 1, ...`` as an SB3 ``VecEnv``.
 
     ``training=False`` leaves out a reward wrapper that uses the simulator's truth

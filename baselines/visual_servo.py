@@ -24,6 +24,7 @@ vectorized env, so it runs in the same evaluation code as any agent.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -137,6 +138,26 @@ class VisualServoPolicy:
 
     def reset(self) -> None:
         self._controllers = []
+
+    def probing(self) -> np.ndarray:
+        """Per env of the last batch: whether its controller is probing (its command a probing
+        move, or none while it re-probes)."""
+        return np.array([c.phase == "probe" for c in self._controllers], dtype=bool)
+
+    def executed(self, actions: np.ndarray) -> None:
+        """The actions the envs executed, where they are not the commands of the last
+        :meth:`predict` (a residual agent's sum): each controller learns from its env's move."""
+        rows = np.asarray(actions, dtype=np.float32).reshape(len(self._controllers), -1)
+        for c, a in zip(self._controllers, rows, strict=True):
+            own = c.last_action
+            if own is not None and not np.array_equal(own.astype(np.float32), a):
+                c.last_action = a.astype(np.float64)
+
+    def row(self, i: int) -> VisualServoPolicy:
+        """A copy of env ``i``'s controller alone: a look ahead that leaves this one as it is."""
+        ghost = copy.copy(self)
+        ghost._controllers = [copy.deepcopy(self._controllers[i])]
+        return ghost
 
     def status(self, i: int = 0) -> dict[str, Any]:
         """Phase, probing steps, Ĵ and stop reason of env ``i`` (for reports)."""

@@ -13,9 +13,8 @@ fingerprint of every id's simulator, :mod:`ctr_oct_env.fingerprint`). ``ctr-oct 
 copies the fragments into the blocks (:func:`refresh`); a test checks the blocks equal the files,
 so a published figure can only change by re-running the command that measures it.
 ``ctr-oct report --check`` (:func:`stale`) lists the fragments whose fingerprints are not the
-current simulator's, so a behaviour change cannot hide behind figures measured before it; a
-fragment written before fingerprints existed says so in its provenance line
-(:func:`mark_unfingerprinted`).
+current simulator's, that have none, or that name no id at the latest env version, so a
+behaviour change cannot hide behind figures measured before it.
 """
 
 from __future__ import annotations
@@ -89,8 +88,6 @@ def machine() -> str:
 
 
 SIMULATOR = "; simulator "  # the provenance line's fingerprints: "; simulator ID HASH, ID HASH"
-UNFINGERPRINTED = ("; simulator not fingerprinted (written before fingerprints were recorded: "
-                   "not checked against the current ids, re-run its command)")  # fmt: skip
 _FINGERPRINT = re.compile(r"(CTROCT[\w-]+) ([0-9a-f]{12})")
 
 
@@ -132,17 +129,21 @@ def measured_on(path: str | Path) -> dict[str, str] | None:
 
 
 def stale(folder: str | Path = RESULTS_DIR) -> dict[str, str]:
-    """Fragment name → why it is stale: its fingerprints differ from the current simulator's,
-    or it has none and does not say so (see :func:`mark_unfingerprinted`)."""
+    """Fragment name → why it is stale: it has no fingerprints, they differ from the current
+    simulator's, or they name no id at :data:`~ctr_oct_env.registration.LATEST_VERSION` (it was
+    measured before that version existed)."""
     from ctr_oct_env.fingerprint import fingerprints
+    from ctr_oct_env.registration import LATEST_VERSION
 
     current = None
     out = {}
     for path in sorted(Path(folder).glob("*.md")):
         recorded = measured_on(path)
-        if recorded is None:
-            if UNFINGERPRINTED not in path.read_text():
-                out[path.stem] = "no simulator fingerprint in its provenance line"
+        if not recorded:
+            out[path.stem] = "no simulator fingerprint in its provenance line"
+            continue
+        if not any(k.endswith(f"-v{LATEST_VERSION}") for k in recorded):
+            out[path.stem] = f"measured on no -v{LATEST_VERSION} id: " + ", ".join(recorded)
             continue
         current = current or fingerprints()
         moved = [k for k, v in recorded.items() if current.get(k) != v]
@@ -150,21 +151,6 @@ def stale(folder: str | Path = RESULTS_DIR) -> dict[str, str]:
             out[path.stem] = "measured on another simulator: " + ", ".join(
                 f"{k} {recorded[k]} (now {current.get(k, 'not an id')})" for k in moved)
     return out
-
-
-def mark_unfingerprinted(folder: str | Path = RESULTS_DIR) -> list[Path]:
-    """Say in the provenance line of every fragment without fingerprints that it has none."""
-    marked = []
-    for path in sorted(Path(folder).glob("*.md")):
-        text = path.read_text()
-        if measured_on(path) is not None or UNFINGERPRINTED in text:
-            continue
-        body, last = text.rstrip("\n").rsplit("\n", 1)
-        if not last.endswith(".</sub>"):
-            raise ValueError(f"{path}: its last line is not a provenance line: {last!r}")
-        path.write_text(f"{body}\n{last[: -len('.</sub>')]}{UNFINGERPRINTED}.</sub>\n")
-        marked.append(path)
-    return marked
 
 
 def blocks(text: str) -> Iterator[Block]:

@@ -160,7 +160,7 @@ def test_evaluate_prints_its_legend_and_notices(
     assert lines[1] == evaluation.COMPILE_NOTICE
     tables, legend = out.split("Policies:\n", 1)
     assert "| servo |" in tables and "- servo: the paper's visual servo" in legend
-    assert f"- run: PPO agent on CTROCT-Coords-v1 ({run / 'model.zip'})" in legend
+    assert f"- run: PPO agent trained on CTROCT-Coords-v0 ({run / 'model.zip'})" in legend
     assert "IQM: interquartile mean" in legend and "Straightness:" in legend
     report = (tmp_path / "eval" / "report.md").read_text()
     assert "- servo: the paper's visual servo" in report and ev.DEFINITIONS in report

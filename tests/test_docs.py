@@ -36,8 +36,8 @@ def test_every_result_file_is_shown_and_says_where_it_comes_from() -> None:
 
 
 def test_no_result_file_was_measured_on_another_simulator() -> None:
-    """``ctr-oct report --check``: every fragment's fingerprints are the current simulator's
-    (or it says it was written before fingerprints were recorded)."""
+    """``ctr-oct report --check``: every fragment was measured on the current simulator, on the
+    latest env version."""
     assert publish.stale(RESULTS) == {}
 
 
@@ -46,16 +46,17 @@ def test_a_behaviour_change_makes_the_fragments_measured_before_it_stale(
 ) -> None:
     from ctr_oct_env import fingerprint
 
-    ids = ("CTROCT-Coords-v0",)
+    ids = ("CTROCT-Coords-v0", "CTROCT-Coords-v1")
     path = publish.write_result("demo", "| a |", "ctr-oct demo", folder=tmp_path, env_ids=ids)
     assert publish.measured_on(path) == fingerprint.fingerprints(ids)
-    (tmp_path / "old.md").write_text("| b |\n\n<sub>Written by `ctr-oct old` at commit x.</sub>\n")
-    assert set(publish.stale(tmp_path)) == {"old"}  # no fingerprint, and it does not say so
-    assert publish.mark_unfingerprinted(tmp_path) == [tmp_path / "old.md"]
-    assert publish.UNFINGERPRINTED in (tmp_path / "old.md").read_text()
     assert publish.stale(tmp_path) == {}
+    (tmp_path / "old.md").write_text("| b |\n\n<sub>Written by `ctr-oct old` at commit x.</sub>\n")
+    publish.write_result("v0", "| c |", "ctr-oct v0", folder=tmp_path, env_ids=ids[:1])
+    found = publish.stale(tmp_path)
+    assert set(found) == {"old", "v0"}  # no fingerprint; measured before -v1 existed
+    assert "no simulator fingerprint" in found["old"] and "no -v1 id" in found["v0"]
     monkeypatch.setattr(fingerprint, "_cached", lambda env_id: "0123456789ab")
-    assert "CTROCT-Coords-v0" in publish.stale(tmp_path)["demo"]
+    assert "CTROCT-Coords-v1" in publish.stale(tmp_path)["demo"]
 
 
 def test_refresh_rewrites_a_stale_block(tmp_path: Path) -> None:

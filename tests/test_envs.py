@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
+from helpers import assert_same
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ctr_oct_env
@@ -34,21 +35,6 @@ def rollout(env: gym.Env, seed: int, n: int, action_seed: int = 0) -> list:
         if step[2] or step[3]:
             out.append(env.reset())
     return out
-
-
-def assert_same(a, b) -> None:
-    if isinstance(a, dict):
-        assert a.keys() == b.keys()
-        for k in a:
-            assert_same(a[k], b[k])
-    elif isinstance(a, (tuple, list)):
-        assert len(a) == len(b)
-        for x, y in zip(a, b, strict=True):
-            assert_same(x, y)
-    elif isinstance(a, np.ndarray):
-        assert a.dtype == b.dtype and np.array_equal(a, b)
-    else:
-        assert a == b
 
 
 def test_registered_and_torch_free() -> None:

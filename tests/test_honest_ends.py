@@ -12,6 +12,7 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import assert_same
 
 import ctr_oct_env  # noqa: F401  (registers the ids)
 from ctr_oct_env.registration import ENV3D_IDS_V1, ENV_IDS_V1
@@ -42,12 +43,6 @@ def _episodes(env_id: str) -> list[tuple]:
     return out
 
 
-def _same(a, b) -> bool:
-    if isinstance(a, dict):
-        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
-    return np.array_equal(np.asarray(a), np.asarray(b))
-
-
 def _truth_moved(monkeypatch: pytest.MonkeyPatch) -> None:
     measure = Simulator._measure
 
@@ -65,7 +60,8 @@ def test_v1_never_reads_the_true_tip(env_id: str, monkeypatch: pytest.MonkeyPatc
     moved = _episodes(env_id)
     assert len(normal) == len(moved)
     for (o1, r1, t1, u1, e1), (o2, r2, t2, u2, e2) in zip(normal, moved, strict=True):
-        assert _same(o1, o2) and r1 == r2 and t1 == t2 and u1 == u2
+        assert_same(o1, o2)
+        assert (r1, t1, u1) == (r2, t2, u2)
         assert e1 != e2  # the truth in info did move: the check is not vacuous
 
 
