@@ -48,7 +48,8 @@ from ctr_oct_env.registration import PLANE_IDS
 SPECS_DIR = "benchmarks"  # configs/benchmarks/<name>.yaml, package data
 DEFAULT_SPEC = "default"
 RETRIES = 1
-SPEC_KEYS = ("name", "agents", "seeds", "tasks", "episodes", "conditions", "servos", "description")
+SPEC_KEYS = ("name", "agents", "seeds", "tasks", "episodes", "conditions", "servos", "tolerance_um",
+             "description")  # fmt: skip
 AGENT_KEYS = ("name", "algo", "env", "config", "timesteps")
 
 
@@ -74,6 +75,7 @@ class Spec:
     episodes: int = DEFAULT_EPISODES
     conditions: list[str] = field(default_factory=lambda: list(CONDITIONS))
     servos: list[str] = field(default_factory=lambda: ["servo", "servo-tuned"])
+    tolerance_um: float | None = None  # ξ to train and evaluate at, servos too (None: the env's)
     description: str = ""
 
 
@@ -88,14 +90,17 @@ class Run:
     config: dict[str, Any]  # TrainConfig.to_dict()
     episodes: int
     conditions: tuple[str, ...]
+    tolerance_um: float | None = None  # the evaluation's ξ (None: the env's)
 
     def fingerprint(self) -> str:
         """What makes two runs the same run (its config and protocol), as a short hash."""
-        text = json.dumps(
-            {"config": self.config, "episodes": self.episodes, "conditions": self.conditions},
-            sort_keys=True,
-            default=str,
-        )
+        # fields added since runs were first recorded count only when set, so a finished run of
+        # an older version is still found (resumable) as long as it did not use them
+        config = {k: v for k, v in self.config.items() if not (k == "residual" and v is None)}
+        protocol = {"config": config, "episodes": self.episodes, "conditions": self.conditions}
+        if self.tolerance_um is not None:
+            protocol["tolerance_um"] = self.tolerance_um
+        text = json.dumps(protocol, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -167,6 +172,7 @@ def load_spec(
         episodes=int(episodes if episodes is not None else data.get("episodes", DEFAULT_EPISODES)),
         conditions=list(data.get("conditions", list(CONDITIONS))),
         servos=list(data.get("servos", ["servo", "servo-tuned"])),
+        tolerance_um=data.get("tolerance_um"),
         description=str(data.get("description", "")),
     )
     _check_spec(out, where, SERVOS)
@@ -187,6 +193,9 @@ def _check_spec(spec: Spec, where: str, servos: dict[str, Any]) -> None:
     bad = [s for s in spec.servos if s not in servos]
     if bad:
         raise ValueError(f"{where}: unknown servo(s) {bad}; choose from {list(servos)}")
+    tol = spec.tolerance_um
+    if tol is not None and (isinstance(tol, bool) or not isinstance(tol, int | float) or tol <= 0):
+        raise ValueError(f"{where}: tolerance_um must be a positive number of µm, got {tol!r}")
 
 
 def runs(spec: Spec) -> list[Run]:
@@ -199,14 +208,29 @@ def runs(spec: Spec) -> list[Run]:
                     agent.algo, agent.env, agent.config, seed=seed, n_timesteps=agent.timesteps
                 )
                 cfg.env_kwargs = {**cfg.env_kwargs, "task": task}
+                if spec.tolerance_um is not None:
+                    cfg.env_kwargs["config"] = _at_tolerance(cfg.env_kwargs.get("config"),
+                                                             spec.tolerance_um, agent.name)
                 cfg.eval_freq = min(cfg.eval_freq, cfg.n_timesteps)
                 short = short_name(agent.env)
                 run_id = f"{agent.name}_{short}_{task}_s{seed}"
                 out.append(
                     Run(run_id, agent.name, task, seed, cfg.to_dict(), spec.episodes,
-                        tuple(spec.conditions))
+                        tuple(spec.conditions), spec.tolerance_um)
                 )  # fmt: skip
     return out
+
+
+def _at_tolerance(config: Any, tolerance_um: float, agent: str) -> dict[str, Any]:
+    """An agent's env config (None or a mapping) with the spec's ξ; refuses a different ξ."""
+    if config is not None and not isinstance(config, dict):
+        raise ValueError(f"agent {agent!r}: a spec's tolerance_um needs its env config as a "
+                         f"mapping, not {config!r}")  # fmt: skip
+    task = dict((config or {}).get("task") or {})
+    if task.get("tolerance_um", tolerance_um) != tolerance_um:
+        raise ValueError(f"agent {agent!r}: its config trains at ξ = {task['tolerance_um']} µm, "
+                         f"the spec's tolerance_um is {tolerance_um}")  # fmt: skip
+    return {**(config or {}), "task": {**task, "tolerance_um": tolerance_um}}
 
 
 def _config(run: Run) -> TrainConfig:
@@ -230,6 +254,7 @@ def run_one(run: Run, folder: str) -> dict[str, Any]:
         episodes=run.episodes,
         out=out / "heldout",
         task=run.task,
+        tolerance_um=run.tolerance_um,
         conditions=run.conditions,
         plots=False,
         progress=False,
@@ -257,27 +282,30 @@ def run_one(run: Run, folder: str) -> dict[str, Any]:
     return record
 
 
-def servo_fingerprint(servo: str, task: str, episodes: int, conditions: Sequence[str]) -> str:
+def servo_fingerprint(servo: str, task: str, episodes: int, conditions: Sequence[str],
+                      tolerance_um: float | None = None) -> str:  # fmt: skip
     """What makes two servo evaluations the same (short hash)."""
-    text = json.dumps([servo, task, episodes, list(conditions)])
+    protocol = [servo, task, episodes, list(conditions)]
+    text = json.dumps(protocol + ([tolerance_um] if tolerance_um is not None else []))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def servo_one(servo: str, task: str, episodes: int, conditions: Sequence[str], folder: str) -> dict:
+def servo_one(servo: str, task: str, episodes: int, conditions: Sequence[str],
+              tolerance_um: float | None, folder: str) -> dict:  # fmt: skip
     """One servo on one task, held-out seeds, every condition (what a Ray task executes)."""
     from ctr_oct_env.agents.evaluate import evaluate, summary_row
 
     out = Path(folder)
     _, result = evaluate(
         policies=[servo], episodes=episodes, out=out, task=task, conditions=conditions,
-        plots=False, progress=False,
+        tolerance_um=tolerance_um, plots=False, progress=False,
     )  # fmt: skip
     record = {
         "id": f"{servo}_{task}",
         "agent": servo,
         "task": task,
         "status": "done",
-        "fingerprint": servo_fingerprint(servo, task, episodes, conditions),
+        "fingerprint": servo_fingerprint(servo, task, episodes, conditions, tolerance_um),
         "results": {c: summary_row(result["summary"][c][servo]) for c in conditions},
         "episodes": {c: [o.row() for o in result["results"][c][servo]] for c in conditions},
     }
@@ -343,10 +371,10 @@ def benchmark(
     for servo in spec.servos:
         for task in spec.tasks:
             sid = f"{servo}_{task}"
-            fp = servo_fingerprint(servo, task, spec.episodes, spec.conditions)
+            fp = servo_fingerprint(servo, task, spec.episodes, spec.conditions, spec.tolerance_um)
             jobs[sid] = (
                 "servo",
-                (servo, task, spec.episodes, tuple(spec.conditions),
+                (servo, task, spec.episodes, tuple(spec.conditions), spec.tolerance_um,
                  str(out_dir / "servos" / sid)),
                 fp,
             )  # fmt: skip
@@ -467,21 +495,21 @@ PUBLISHED = ("performance_profile.png", "interval_estimates.png")
 
 
 def publish_results(agg: dict[str, Any], outcome: Outcome, command: str, folder: Path) -> None:
-    """The README's benchmark blocks: protocol, one across-runs table per condition, P(X > Y),
-    the per-run table; and the figures (``benchmark_*.png``)."""
+    """The docs' benchmark blocks: protocol, one across-runs table per condition, P(X > Y),
+    the per-run table; and the figures. Named ``benchmark_*`` for the default spec,
+    ``benchmark_<spec>_*`` for another shipped one."""
     import shutil
 
     from ctr_oct_env import publish
     from ctr_oct_env.agents import across_runs
 
-    publish.write_result("benchmark_protocol", across_runs.protocol(outcome), command, folder)
+    p = "benchmark" if outcome.spec.name == DEFAULT_SPEC else f"benchmark_{outcome.spec.name}"
+    publish.write_result(f"{p}_protocol", across_runs.protocol(outcome), command, folder)
     for cond in agg["conditions"]:
-        body = across_runs.table(agg, cond)
-        publish.write_result(f"benchmark_{cond}", body, command, folder)
-    body = across_runs.improvement_table(agg)
-    publish.write_result("benchmark_improvement", body, command, folder)
-    publish.write_result("benchmark_findings", across_runs.findings(agg), command, folder)
-    publish.write_result("benchmark_runs", across_runs.runs_table(outcome.records), command, folder)
+        publish.write_result(f"{p}_{cond}", across_runs.table(agg, cond), command, folder)
+    publish.write_result(f"{p}_improvement", across_runs.improvement_table(agg), command, folder)
+    publish.write_result(f"{p}_findings", across_runs.findings(agg), command, folder)
+    publish.write_result(f"{p}_runs", across_runs.runs_table(outcome.records), command, folder)
     for fig in PUBLISHED:
         if (outcome.out / fig).is_file():
-            shutil.copy(outcome.out / fig, Path(folder) / f"benchmark_{fig}")
+            shutil.copy(outcome.out / fig, Path(folder) / f"{p}_{fig}")

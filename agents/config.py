@@ -123,9 +123,13 @@ def _read(path: str | Path | None, algo: str, env_id: str) -> tuple[str, str]:
                 f"no shipped config {name} for {algo} on {env_id} (pass --config PATH)"
             ) from None
     file = Path(path)
-    if not file.is_file():
-        raise FileNotFoundError(f"config file {file} not found (pass --config PATH)")
-    return file.read_text(), str(file)
+    if file.is_file():
+        return file.read_text(), str(file)
+    try:  # a shipped preset by its name under configs/ (what a shipped benchmark spec names)
+        return preset_text(str(path)), f"preset {path}"
+    except ConfigError:
+        raise FileNotFoundError(f"config file {file} not found (pass --config PATH, or a shipped "
+                                "preset such as agents/ppo_coords.yaml)") from None
 
 
 ZOO_NAMES = {"nn.ReLU": "relu", "nn.Tanh": "tanh", "nn.ELU": "elu"}  # classes zoo strings name

@@ -257,7 +257,8 @@ DEFINITIONS = (  # what the tables' figures mean (report.md, the published proto
     "every env step of successful episodes, the servo's probing moves included. Brackets: "
     "95 % percentile-bootstrap intervals over episodes (scipy.stats.bootstrap). IQM: "
     "interquartile mean. Straightness: true tip path length / start-to-end distance. "
-    "Failures: lost track, tip out of field, solver failure, or an episode that raised.\n"
+    "Failures: lost track, solver failure (on -v0 also the true tip out of the field), or an "
+    "episode that raised.\n"
 )
 SERVO_LEGEND = {  # the servo variants of agents/loading.py (baselines/servos.py), in a phrase
     "servo": "the paper's visual servo (probing-move Jacobian, Δq = −λ Ĵ⁻¹ e) at λ = 0.1",

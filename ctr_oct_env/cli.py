@@ -603,10 +603,12 @@ def _benchmark(args: argparse.Namespace) -> int:
         args.spec, seeds=args.seeds, timesteps=args.timesteps, episodes=args.episodes
     )
     reduced = args.seeds is not None or args.timesteps is not None or args.episodes is not None
-    if args.publish and (reduced or args.spec != bm.DEFAULT_SPEC):
-        raise ValueError("--publish takes the default spec only (no --spec, --seeds, ...)")
+    if args.publish and (reduced or args.spec not in bm.shipped_specs()):
+        raise ValueError("--publish takes a shipped spec as it is (no spec file, --seeds, ...)")
+    out = args.out or ("reports/benchmark" if spec.name == bm.DEFAULT_SPEC
+                       else f"reports/benchmark_{spec.name}")  # fmt: skip
     outcome = bm.benchmark(
-        spec, out=args.out, address=args.address, cpus=args.cpus, cpus_per_run=args.cpus_per_run
+        spec, out=out, address=args.address, cpus=args.cpus, cpus_per_run=args.cpus_per_run
     )
     command = "ctr-oct benchmark" + ("".join(
         f" --{k.replace('_', '-')} {' '.join(map(str, v)) if isinstance(v, list) else v}"
@@ -644,7 +646,8 @@ def _add_benchmark(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="override the seeds")
     p.add_argument("--timesteps", type=int, default=None, help="override every n_timesteps")
     p.add_argument("--episodes", type=int, default=None, help="override held-out episodes")
-    p.add_argument("--out", default="reports/benchmark", help="output folder (resumable)")
+    p.add_argument("--out", default=None, help="output folder (resumable) (default: "
+                   "reports/benchmark, reports/benchmark_SPEC for another spec)")
     p.add_argument(
         "--cpus-per-run", type=int, default=None, help="CPUs a run reserves (default: n_envs)"
     )

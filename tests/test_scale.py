@@ -276,7 +276,7 @@ def test_a_failing_run_is_retried_once_then_reported(ray_env, tmp_path) -> None:
 
 
 def test_spec_errors_name_the_bad_value(tmp_path) -> None:
-    assert benchmark.shipped_specs() == ["default", "pixels"]
+    assert benchmark.shipped_specs() == ["default", "pixels", "precision"]
     spec = benchmark.load_spec("default")
     assert [a.name for a in spec.agents] == ["ppo", "sac"] and spec.seeds == [0, 1, 2, 3, 4]
     assert spec.servos == ["servo", "servo-tuned"] and spec.tasks == ["xy"]
@@ -288,6 +288,7 @@ def test_spec_errors_name_the_bad_value(tmp_path) -> None:
         ({"agents": [{"algo": "ppo"}], "seeds": [1, 1]}, "seeds must be distinct"),
         ({"agents": [{"algo": "ppo"}], "colour": 1}, "unknown keys ['colour']"),
         ({"agents": []}, "no agents"),
+        ({"agents": [{"algo": "ppo"}], "tolerance_um": -5}, "tolerance_um must be a positive"),
     ]:
         file = tmp_path / "bad.yaml"
         file.write_text(yaml.safe_dump(bad))
@@ -296,6 +297,26 @@ def test_spec_errors_name_the_bad_value(tmp_path) -> None:
     argv = ["benchmark", "--spec", "nope"]
     assert cli.main(argv) == 2
     assert cli.main(["benchmark", "--seeds", "0", "--publish", str(tmp_path)]) == 2
+
+
+def test_the_precision_spec_trains_and_evaluates_everyone_at_its_tolerance(tmp_path) -> None:
+    spec = benchmark.load_spec("precision")
+    assert spec.tolerance_um == 10 and [a.name for a in spec.agents] == ["ppo", "residual"]
+    runs = benchmark.runs(spec)
+    assert len(runs) == 10 and {r.tolerance_um for r in runs} == {10}
+    for r in runs:  # every agent trains at the spec's ξ, the residual on the tuned servo
+        assert r.config["env_kwargs"]["config"]["task"]["tolerance_um"] == 10
+        assert (r.config["residual"] is not None) == (r.agent == "residual")
+    # a run of a spec without tolerance_um keeps the fingerprint it had before the field existed
+    plain = benchmark.runs(benchmark.load_spec("default"))[0]
+    assert plain.tolerance_um is None and "residual" in plain.config
+    tighter = benchmark.Run(**{**plain.__dict__, "tolerance_um": 10})
+    assert plain.fingerprint() != tighter.fingerprint()
+    file = tmp_path / "clash.yaml"
+    file.write_text(yaml.safe_dump({"agents": [{"algo": "ppo", "config":
+                    "agents/residual_ppo_coords.yaml"}], "tolerance_um": 30}))  # fmt: skip
+    with pytest.raises(ValueError, match="trains at ξ = 10 µm, the spec's tolerance_um is 30"):
+        benchmark.runs(benchmark.load_spec(str(file)))
 
 
 def test_a_finished_run_folder_with_another_config_is_refused(tmp_path) -> None:
