@@ -10,6 +10,7 @@ import numpy as np
 
 from ctr_oct_env import publish, stats
 from ctr_oct_env.actuators import drive_error
+from ctr_oct_env.agents.benchmark import load_spec
 from ctr_oct_env.envs import default_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,6 +91,8 @@ def _inputs() -> dict[str, bool]:
     travel = np.linspace(-half, half, 5501)
     return {
         "30 µm": cfg.task.tolerance_um == 30.0,  # ξ, the default success radius
+        # the paper's precision along X (Table II), the ξ of the precision benchmark spec
+        "10 µm": load_spec("precision").tolerance_um == 10,
         "0.05 rad": cfg.joints.step[0] == 0.05,  # action scaling
         "100 µm": cfg.joints.step[1] == 100e-6,
         "500 ×": sim.imaging.width_px == 500,  # the paper's B-scan size and field
