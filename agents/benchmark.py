@@ -75,7 +75,8 @@ class Spec:
     episodes: int = DEFAULT_EPISODES
     conditions: list[str] = field(default_factory=lambda: list(CONDITIONS))
     servos: list[str] = field(default_factory=lambda: ["servo", "servo-tuned"])
-    tolerance_um: float | None = None  # ξ to train and evaluate at, servos too (None: the env's)
+    # ξ to train (replacing the configs') and evaluate at, servos too (None: the env's)
+    tolerance_um: float | None = None
     description: str = ""
 
 
@@ -222,14 +223,12 @@ def runs(spec: Spec) -> list[Run]:
 
 
 def _at_tolerance(config: Any, tolerance_um: float, agent: str) -> dict[str, Any]:
-    """An agent's env config (None or a mapping) with the spec's ξ; refuses a different ξ."""
+    """An agent's env config (None or a mapping) with the spec's ξ, which replaces the one the
+    agent's training config sets (the spec's ``tolerance_um`` is the benchmark's ξ)."""
     if config is not None and not isinstance(config, dict):
         raise ValueError(f"agent {agent!r}: a spec's tolerance_um needs its env config as a "
                          f"mapping, not {config!r}")  # fmt: skip
     task = dict((config or {}).get("task") or {})
-    if task.get("tolerance_um", tolerance_um) != tolerance_um:
-        raise ValueError(f"agent {agent!r}: its config trains at ξ = {task['tolerance_um']} µm, "
-                         f"the spec's tolerance_um is {tolerance_um}")  # fmt: skip
     return {**(config or {}), "task": {**task, "tolerance_um": tolerance_um}}
 
 

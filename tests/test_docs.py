@@ -93,6 +93,7 @@ def _inputs() -> dict[str, bool]:
         "30 µm": cfg.task.tolerance_um == 30.0,  # ξ, the default success radius
         # the paper's precision along X (Table II), the ξ of the precision benchmark spec
         "10 µm": load_spec("precision").tolerance_um == 10,
+        "5 µm": load_spec("precision_5um").tolerance_um == 5,  # the tighter ξ
         "0.05 rad": cfg.joints.step[0] == 0.05,  # action scaling
         "100 µm": cfg.joints.step[1] == 100e-6,
         "500 ×": sim.imaging.width_px == 500,  # the paper's B-scan size and field

@@ -276,7 +276,7 @@ def test_a_failing_run_is_retried_once_then_reported(ray_env, tmp_path) -> None:
 
 
 def test_spec_errors_name_the_bad_value(tmp_path) -> None:
-    assert benchmark.shipped_specs() == ["default", "pixels", "precision"]
+    assert benchmark.shipped_specs() == ["default", "pixels", "precision", "precision_5um"]
     spec = benchmark.load_spec("default")
     assert [a.name for a in spec.agents] == ["ppo", "sac"] and spec.seeds == [0, 1, 2, 3, 4]
     assert spec.servos == ["servo", "servo-tuned"] and spec.tasks == ["xy"]
@@ -312,11 +312,9 @@ def test_the_precision_spec_trains_and_evaluates_everyone_at_its_tolerance(tmp_p
     assert plain.tolerance_um is None and "residual" in plain.config
     tighter = benchmark.Run(**{**plain.__dict__, "tolerance_um": 10})
     assert plain.fingerprint() != tighter.fingerprint()
-    file = tmp_path / "clash.yaml"
-    file.write_text(yaml.safe_dump({"agents": [{"algo": "ppo", "config":
-                    "agents/residual_ppo_coords.yaml"}], "tolerance_um": 30}))  # fmt: skip
-    with pytest.raises(ValueError, match="trains at ξ = 10 µm, the spec's tolerance_um is 30"):
-        benchmark.runs(benchmark.load_spec(str(file)))
+    finer = benchmark.runs(benchmark.load_spec("precision_5um"))  # its ξ replaces the configs'
+    assert {r.config["env_kwargs"]["config"]["task"]["tolerance_um"] for r in finer} == {5}
+    assert {r.tolerance_um for r in finer} == {5}
 
 
 def test_a_finished_run_folder_with_another_config_is_refused(tmp_path) -> None:

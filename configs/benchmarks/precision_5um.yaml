@@ -1,0 +1,14 @@
+# ctr-oct benchmark --spec precision_5um: the precision spec (precision.yaml) at ξ = 5 µm, half the
+# paper's precision along X, still above the floor the stages and the tracker leave
+# (docs/stages.md). The spec's tolerance_um replaces the training configs' ξ.
+name: precision_5um
+description: PPO and the residual PPO on the tuned servo at ξ = 5 µm, 5 seeds each, task xy
+agents:
+  - {name: ppo, algo: ppo, env: CTROCT-Coords-v1}
+  - {name: residual, algo: ppo, env: CTROCT-Coords-v1, config: agents/residual_ppo_coords.yaml}
+seeds: [0, 1, 2, 3, 4]
+tasks: [xy]
+episodes: 100
+conditions: [nominal, randomized]
+servos: [servo, servo-tuned]
+tolerance_um: 5
