@@ -316,7 +316,7 @@ def protocol(outcome: Any) -> str:
         f"Each run's best model on {spec.episodes} held-out episodes per condition (seeds "
         f"{HELD_OUT_SEED}–{HELD_OUT_SEED + spec.episodes - 1}"
         + (f", ξ = {spec.tolerance_um:g} µm, the ξ the agents trained at"
-           if getattr(spec, "tolerance_um", None) is not None else "")
+           if spec.tolerance_um is not None else "")
         + f"); servos {', '.join(spec.servos)} on the same "
         f"episodes. Wall-clock {outcome.wall_clock_s:.0f} s for the runs this call made "
         f"({len(outcome.skipped)} found finished), training {train:.0f} s summed over runs; "

@@ -169,14 +169,15 @@ def write_claims_3d(model_dir: str | Path, episodes: int = CLAIM_EPISODES) -> di
 def measure_claims_3d(folder: Path, episodes: int) -> dict[str, Any]:
     """The ``claimed`` block of a 3-D model folder: nominal and randomized."""
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
+    env_id = at_version(env_id_of(str(folder)), ENV_ID)
     out = {}
     for condition in CONDITIONS:
-        env = gym.make(at_version(env_id_of(str(folder)), ENV_ID), config=env_config(condition))
+        env = gym.make(env_id, config=env_config(condition))
         out[condition] = run_policy(str(folder), env, seeds)
     nominal, randomized = summarize(out["nominal"]), summarize(out["randomized"])
     return {
         "source": "ctr-oct claim (agents/evaluate3d.py, the held-out 3-D protocol)",
-        "commit": publish.commit(), "env_id": at_version(env_id_of(str(folder)), ENV_ID),
+        "commit": publish.commit(), "env_id": env_id,
         "episodes": episodes, "seeds": f"{seeds[0]}-{seeds[-1]}",
         "success_rate": nominal["success_pct"].value / 100.0,
         "success_rate_randomized": randomized["success_pct"].value / 100.0,

@@ -53,9 +53,9 @@ def latest(env_id: str) -> str:
 
 
 def register_envs() -> None:
-    """Register every id with Gymnasium (idempotent): each env at version 0 and 1."""
+    """Register every id with Gymnasium (idempotent): each env at versions 0 to LATEST_VERSION."""
     for env_id, entry_point in {**_ENTRY_POINTS, **_ENTRY_POINTS_3D}.items():
-        for version in (0, 1):
+        for version in range(LATEST_VERSION + 1):
             name = env_id.replace("-v0", f"-v{version}")
             if name not in gym.registry:
                 gym.register(name, entry_point=entry_point,

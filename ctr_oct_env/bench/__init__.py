@@ -70,7 +70,8 @@ def run(
         kwargs["version"] = version
     figures = module.measure(quick=quick, **kwargs)
     if publish is not None:
-        flags = (" --quick" if quick else "") + (f" --env-version {version}" if version else "")
+        flags = (" --quick" if quick else "")
+        flags += f" --env-version {version}" if version is not None else ""
         command = f"ctr-oct bench {name}{flags} --publish"
         for result, body in module.publish(figures).items():
             _publish.write_result(result, body, command, folder=publish)

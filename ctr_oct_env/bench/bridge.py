@@ -62,8 +62,9 @@ def load_policy(name: str, config: EnvConfig) -> tuple[Any, str]:
     """(policy object, env id it reads) for a servo variant, a shipped agent or a model path."""
     from ctr_oct_env.agents.loading import build_policy, resolve_policy
 
-    env_id = latest(resolve_policy(name).env_id)
-    return build_policy(resolve_policy(name), gym.make(env_id, config=config)), env_id
+    spec = resolve_policy(name)
+    env_id = latest(spec.env_id)
+    return build_policy(spec, gym.make(env_id, config=config)), env_id
 
 
 # -- one episode over the bridge, for the command line --
