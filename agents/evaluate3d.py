@@ -11,8 +11,9 @@ randomization (the ``randomized`` preset's ranges). Per policy and condition: su
 instrument, s, from ``info["episode_bench_s"]``), final true error, failures; 95 % bootstrap
 intervals.
 
-Shipped 3-D models (:data:`SHIPPED_3D`) carry claims measured here (:func:`write_claims_3d`,
-``ctr-oct claim sac3d``); ``tests/test_claims.py`` replays their first episodes.
+Shipped 3-D models (:data:`SHIPPED_3D`) carry claims measured here (:func:`measure_claims_3d`,
+through the one claims writer :func:`~ctr_oct_env.agents.export.write_claims`, ``ctr-oct claim
+sac3d``); ``tests/test_claims.py`` replays their first episodes.
 """
 
 from __future__ import annotations
@@ -23,10 +24,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ctr_oct_env import publish
+from ctr_oct_env import evaluation, publish
 from ctr_oct_env.agents.config import HELD_OUT_SEED
-from ctr_oct_env.agents.export import CLAIM_EPISODES, write_meta
-from ctr_oct_env.agents.loading import MODELS_DIR, build_policy, resolve_policy
+from ctr_oct_env.agents.loading import (
+    MODELS_DIR,
+    SHIPPED,
+    build_policy,
+    observes_volume,
+    resolve_policy,
+)
 from ctr_oct_env.agents.replay import model_env, record_check
 from ctr_oct_env.baselines.servos import SERVOS_3D, make_servo3d
 from ctr_oct_env.registration import family
@@ -34,8 +40,9 @@ from ctr_oct_env.seeds import split_seeds
 from ctr_oct_env.stats import estimate
 
 ENV_ID = "CTROCT3D-Coords-v1"
-SHIPPED_3D: dict[str, str] = {"sac3d": "sac_coords3d", "ppo3d": "ppo_coords3d",
-                              "pixel3d": "sac_image3d"}
+# The shipped models that observe a 3-D id (of the one registry, agents.loading.SHIPPED).
+SHIPPED_3D: dict[str, str] = {n: d for n, d in SHIPPED.items()
+                              if observes_volume(MODELS_DIR / d)}  # fmt: skip
 # The 3-D servo at two gains of the Table-II-style rows (ctr-oct bench servo3d, ξ = 30 µm):
 # λ 0.3, the paper-like setting (success and iterations within the best row's intervals, less
 # bench time than λ 0.6), and λ 0.6, the fewest iterations and the highest success there. Those
@@ -79,28 +86,26 @@ def make_policy(name: str, env: gym.Env) -> tuple[Any, bool]:
 
 def run_policy(name: str, env: gym.Env, seeds: list[int]) -> list[dict[str, Any]]:
     """One record per seed: success, steps, bench time, final error, reason, failure."""
-    policy, is_servo = make_policy(name, env)
-    return run_episodes(policy, env, seeds, is_servo)
+    policy, _ = make_policy(name, env)
+    return run_episodes(policy, env, seeds, name)
 
 
-def run_episodes(policy: Any, env: gym.Env, seeds: list[int], is_servo: bool = True
+def run_episodes(policy: Any, env: gym.Env, seeds: list[int], name: str = "policy"
                  ) -> list[dict[str, Any]]:
-    """:func:`run_policy` for a built policy (the servo is reset before each episode)."""
-    out = []
-    for seed in seeds:
-        if is_servo:
-            policy.reset()
-        obs, info = env.reset(seed=seed)
-        first, done, steps = True, False, 0
-        while not done:
-            action, _ = policy.predict(obs, episode_start=np.array([first]), deterministic=True)
-            obs, _, terminated, truncated, info = env.step(action)
-            first, done, steps = False, terminated or truncated, steps + 1
-        out.append({"seed": seed, "success": bool(info["is_success"]), "steps": steps,
-                    "bench_s": float(info["episode_bench_s"]),
-                    "final_error_um": float(info["error_um"]),
-                    "reason": info.get("reason", "truncated"), "failure": bool(info["failure"])})
-    return out
+    """:func:`run_policy` for a built policy, through the one episode loop of every protocol
+    (:func:`ctr_oct_env.evaluation.run_seeds`; an episode that raises is recorded as a failure
+    with reason ``"error"``)."""
+    return [_row(o) for o in evaluation.run_seeds(env, policy, seeds, name)]
+
+
+def _row(outcome: evaluation.Outcome) -> dict[str, Any]:
+    """An episode's figures of the 3-D tables (success, steps, bench time, final error)."""
+    r = outcome.record
+    if r is None:
+        return {"seed": outcome.seed, "success": False, "steps": 0, "bench_s": float("nan"),
+                "final_error_um": float("nan"), "reason": evaluation.RAISED, "failure": True}
+    return {"seed": r.seed, "success": r.success, "steps": r.steps, "bench_s": r.bench_s,
+            "final_error_um": r.final_error_um, "reason": r.reason, "failure": r.failure}
 
 
 def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
@@ -159,11 +164,6 @@ def evaluate3d(policies: list[str] | None = None, episodes: int = 100,
     summary = {c: {n: summarize(r) for n, r in results[c].items()} for c in conditions}
     return {"policies": names, "episodes": episodes, "split": split, "seeds": seeds,
             "results": results, "summary": summary}  # fmt: skip
-
-
-def write_claims_3d(model_dir: str | Path, episodes: int = CLAIM_EPISODES) -> dict[str, Any]:
-    """Measure a 3-D model's held-out figures and write them into its ``meta.json``."""
-    return write_meta(model_dir, "claimed", lambda folder: measure_claims_3d(folder, episodes))
 
 
 def measure_claims_3d(folder: Path, episodes: int) -> dict[str, Any]:

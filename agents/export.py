@@ -44,9 +44,16 @@ def export_model(run_dir: str | Path, dest: str | Path, best: bool = True) -> Pa
 
 
 def measure_claims(model: str | Path, episodes: int = CLAIM_EPISODES) -> dict[str, Any]:
-    """The ``claimed`` block of a model folder (or shipped name): nominal and randomized."""
+    """The ``claimed`` block of a model folder (or shipped name): nominal and randomized, by
+    the held-out protocol of the id it observes (a volume's: :mod:`.evaluate3d`)."""
     from ctr_oct_env.agents.evaluate import evaluate
+    from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED, observes_volume
 
+    folder = MODELS_DIR / SHIPPED[str(model)] if str(model) in SHIPPED else Path(model)
+    if observes_volume(folder):
+        from ctr_oct_env.agents.evaluate3d import measure_claims_3d
+
+        return measure_claims_3d(folder, episodes)
     if episodes < CHECK_EPISODES:
         raise ValueError(f"claims need at least {CHECK_EPISODES} episodes, got {episodes}")
     with tempfile.TemporaryDirectory() as tmp:

@@ -32,12 +32,25 @@ from ctr_oct_env.baselines.servos import SERVOS, make_servo
 from ctr_oct_env.registration import family
 
 MODELS_DIR = Path(ctr_oct_env.__file__).resolve().parent / "models"
-SHIPPED: dict[str, str] = {"ppo": "ppo_coords", "sac": "sac_coords", "pixel": "ppo_image"}
+# Every shipped model, plane and volume: its name → its folder under models/ (meta.json there
+# names the id it observes, see observes_volume).
+SHIPPED: dict[str, str] = {"ppo": "ppo_coords", "sac": "sac_coords", "pixel": "ppo_image",
+                           "sac3d": "sac_coords3d", "ppo3d": "ppo_coords3d",
+                           "pixel3d": "sac_image3d"}  # fmt: skip
 ALGO_OF_POLICY_MODULE = {"stable_baselines3.sac": "sac", "stable_baselines3.td3": "td3"}
 SERVO_ENV = "CTROCT-Coords-v1"
 # what ``ctr-oct evaluate`` compares when no --policies is given (here, so that the command
 # line's help can name them without importing the evaluation)
 DEFAULT_POLICIES: tuple[str, ...] = ("servo", "servo-broyden", "servo-tuned", "ppo", "sac", "pixel")
+
+
+def observes_volume(folder: str | Path) -> bool:
+    """Whether the model in ``folder`` observes a 3-D (volume) id, from its meta.json (a folder
+    without one: False)."""
+    from ctr_oct_env.registration import VOLUME_IDS
+
+    meta = Path(folder) / "meta.json"
+    return meta.is_file() and json.loads(meta.read_text()).get("env_id") in VOLUME_IDS
 
 
 class AgentPolicy:

@@ -15,7 +15,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ctr_oct_env.agents.evaluate3d import SHIPPED_3D
 from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED
 
 CARD = "README.md"
@@ -24,7 +23,7 @@ ALGO_NAMES = {"ppo": "PPO", "sac": "SAC", "td3": "TD3", "sac-her": "SAC + HER"}
 
 def shipped_names() -> dict[str, str]:
     """Folder name → the name the commands take (``ppo``, ``sac3d``, ...)."""
-    return {folder: name for name, folder in {**SHIPPED, **SHIPPED_3D}.items()}
+    return {folder: name for name, folder in SHIPPED.items()}
 
 
 def shipped_folders(root: str | Path = MODELS_DIR) -> list[Path]:

@@ -3,11 +3,18 @@
 :class:`BatchSimulator` holds N :class:`~ctr_oct_env.simulator.Simulator` objects (one per env,
 each with its own robot, stages, probe, sample and tracker, so per-env domain randomization is
 kept) and runs :meth:`Simulator.move` for all of them at once: a numba ``prange`` over the envs
-for the stages, the kinematics and the scene, then one for the B-scan windows, then the NCC
-tracker per env (OpenCV). The compiled stages are the very functions the single simulator
-calls, on the same arrays (the batch holds references to each simulator's own state arrays and
-updates them in place), so every env evolves bit for bit as its simulator alone would, and a
-simulator stays usable on its own between batched steps (resets are done on it directly).
+for the stages, the kinematics and the scene, then one over the images to render, then each
+env's NCC tracker (OpenCV). A plane and a volume are one mechanism: an env's acquisition
+(:meth:`Simulator.acquisition`) is one image job in the plane (its search window, or the whole
+B-scan for the Image ids) and one job per slice in a volume (slice k: the scene moved by
+−z_k n̂, as :meth:`~ctr_oct_env.oct.volume.VolumeImager.slice_scene`).
+
+The compiled stages are the very functions the single simulator calls, on the same arrays (the
+batch holds references to each simulator's own state arrays and updates them in place), so every
+env evolves bit for bit as its simulator alone would (``tests/test_vector.py``), and a simulator
+stays usable on its own between batched steps (resets are done on it directly). The kernels take
+named parameter packs (:class:`Stages`, :class:`Robots`, :class:`Scenes`, :class:`Imagers`,
+:class:`Jobs`): row i of a pack's field is env i (job j for :class:`Jobs`).
 """
 
 from __future__ import annotations
@@ -15,7 +22,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit, prange, typed
@@ -34,7 +41,6 @@ from ctr_oct_env.kinematics.rigid import _rigid_backbone
 from ctr_oct_env.oct import SceneState
 from ctr_oct_env.oct import kernels as K
 from ctr_oct_env.simulator import Measurement, Simulator
-from ctr_oct_env.tracking import search_window
 
 __all__ = ["BatchMeasurement", "BatchSimulator", "BatchStages"]
 
@@ -42,106 +48,178 @@ COMPLIANT, RIGID = 0, 1
 FAILURE_REASONS = {SNAPPING: "snapping", NO_CONVERGENCE: "no_convergence", NON_FINITE: "non_finite"}
 
 
-def _physics_py(active, targets, noise, q_cmd, q_out, q_sc, q_act, limited, max_step, quantum,
-             drive, play, lim_a, lim_b, model, robot, warm_q, warm_c, has_warm, solver,
-             rigid_spacing, fiber_length, node_pos, node_rad, node_count, tip, direction, status,
-             done, shots, cold):  # pragma: no cover - numba
-    """Stages, then kinematics and the fiber end, for the active envs (see the module doc).
+class Stages(NamedTuple):
+    """The stages of every env (:meth:`Actuators.batch_arrays`; the state updated in place)."""
+
+    q_cmd: Any
+    q_out: Any
+    q_sc: Any
+    q_act: Any
+    limited: Any  # (2n,) bool per env: the stage hit a limit
+    max_step: Any
+    quantum: Any
+    drive: Any
+    play: Any
+    lim_a: Any
+    lim_b: Any
+
+
+class Robots(NamedTuple):
+    """The kinematics of every env (``batch_arrays`` of the kinematics model).
 
     ``robot[i]`` is (7, n): β_home, ℓ, straight lengths, κ, EI, GJ, outer radii (SI);
-    ``solver[i]`` holds the compliant model's n_nodes, tolerance, max Newton iterations, trust
-    radius, min substep and max shots. Writes the nodes into ``node_pos[i]``/``node_rad[i]``
-    (``node_count[i]`` of them), the fiber end, and a status per env (0: OK).
+    ``solver[i]`` the compliant model's n_nodes, tolerance, max Newton iterations, trust radius,
+    min substep and max shots; ``model`` (N,) COMPLIANT or RIGID; ``rigid_spacing`` and
+    ``fiber_length`` (N,) m.
     """
+
+    model: Any
+    robot: Any
+    warm_q: Any
+    warm_c: Any
+    has_warm: Any
+    solver: Any
+    rigid_spacing: Any
+    fiber_length: Any
+
+
+class Scenes(NamedTuple):
+    """What the kinematics hands the imager, per env: backbone nodes (``node_count[i]`` of
+    them, m), fiber end (N, 3) m and its unit direction (N, 3)."""
+
+    node_pos: Any
+    node_rad: Any
+    node_count: Any
+    tip: Any
+    direction: Any
+
+
+class Solves(NamedTuple):
+    """The solver's report per env (N,): status (0: OK), done fraction, shots, cold start."""
+
+    status: Any
+    done: Any
+    shots: Any
+    cold: Any
+
+
+class Imagers(NamedTuple):
+    """The imager and episode arrays of every env (:meth:`OCTImager.batch_arrays` and
+    ``batch_scalars``, the episode's sample, texture and noise bank)."""
+
+    rot: Any
+    origin: Any
+    static_fib: Any
+    beam: Any
+    opt: Any
+    grow: Any
+    lut: Any
+    fpn: Any
+    tube_band: Any
+    lut_base: Any
+    lut_shift: Any
+    wall_intensity: Any
+    tex_re: Any
+    tex_im: Any
+    first_signal: Any
+    field: Any
+    bank: Any
+
+
+class Jobs(NamedTuple):
+    """The images to render, job j of env ``env[j]``: its region ``roi[j]`` (x0, y0, x1, y1) px,
+    the scene moved by ``shift[j]`` (m, base frame) when ``moved[j]``, the fiber direction
+    ``direction[j]`` (unit), and the frame's noise draws (bank offsets, phase cosine and sine)."""
+
+    env: Any
+    roi: Any
+    moved: Any
+    shift: Any
+    direction: Any
+    oy: Any
+    ox: Any
+    nc: Any
+    ns: Any
+
+
+@njit(cache=True)
+def _physics_one(i, targets, noise, st, rb, sc, sv):  # pragma: no cover - numba
+    """Env i: stages, then kinematics and the fiber end (nodes into ``sc``, status into ``sv``)."""
+    stage_step(targets[i], st.q_cmd[i], st.q_out[i], st.q_sc[i], st.max_step[i], st.quantum[i],
+               st.drive[i], st.play[i], noise[i], st.lim_a[i], st.lim_b[i], st.q_act[i],
+               st.limited[i])
+    r = rb.robot[i]
+    q = st.q_act[i]
+    if rb.model[i] == COMPLIANT:
+        s = rb.solver[i]
+        status, done, shots, cold, _, alpha, beta, _, _ = solve_warm(
+            q, r[0], r[1], r[2], r[3], r[4], r[5], int(s[0]), s[1], int(s[2]), s[3], s[4],
+            int(s[5]), rb.warm_q[i], rb.warm_c[i], rb.has_warm[i])
+        sv.status[i], sv.done[i], sv.shots[i], sv.cold[i] = status, done, shots, cold
+        if status != OK:
+            return
+        _, pos, frames, _, rad = nodes(rb.warm_c[i], alpha, beta, r[1], r[2], r[3], r[4], r[5],
+                                       int(s[0]), r[6])
+    else:
+        n = r.shape[1]
+        alpha = np.empty(n)
+        beta = np.empty(n)
+        for t in range(n):
+            alpha[t] = q[2 * t]
+            beta[t] = r[0, t] + q[2 * t + 1]
+        _, pos, frames, rad = _rigid_backbone(alpha, beta, r[1], r[2], r[3], r[4], r[6],
+                                              rb.rigid_spacing[i])
+        sv.status[i] = OK
+    count = pos.shape[0]
+    sc.node_count[i] = count
+    sc.node_pos[i][:count] = pos
+    sc.node_rad[i][:count] = rad
+    last = frames.shape[0] - 1
+    K.fiber_end(pos[count - 1], frames[last, :, 2].copy(), rb.fiber_length[i], sc.tip[i],
+                sc.direction[i])
+
+
+def _physics_py(active, targets, noise, stages, robots, scenes, solves):  # pragma: no cover
+    """Stages, kinematics and fiber end of every ``active`` env (see :func:`_physics_one`)."""
     for k in prange(active.shape[0]):
         i = np.int64(k)  # prange counts unsigned; typed lists index signed
-        if not active[i]:
-            continue
-        stage_step(targets[i], q_cmd[i], q_out[i], q_sc[i], max_step[i], quantum[i], drive[i],
-                   play[i], noise[i], lim_a[i], lim_b[i], q_act[i], limited[i])
-        r = robot[i]
-        q = q_act[i]
-        if model[i] == COMPLIANT:
-            sv = solver[i]
-            st, dn, sh, cd, _, alpha, beta, _, _ = solve_warm(
-                q, r[0], r[1], r[2], r[3], r[4], r[5], int(sv[0]), sv[1], int(sv[2]), sv[3],
-                sv[4], int(sv[5]), warm_q[i], warm_c[i], has_warm[i])
-            status[i], done[i], shots[i], cold[i] = st, dn, sh, cd
-            if st != OK:
-                continue
-            _, pos, frames, _, rad = nodes(warm_c[i], alpha, beta, r[1], r[2], r[3], r[4], r[5],
-                                           int(sv[0]), r[6])
-        else:
-            n = r.shape[1]
-            alpha = np.empty(n)
-            beta = np.empty(n)
-            for t in range(n):
-                alpha[t] = q[2 * t]
-                beta[t] = r[0, t] + q[2 * t + 1]
-            _, pos, frames, rad = _rigid_backbone(alpha, beta, r[1], r[2], r[3], r[4], r[6],
-                                                  rigid_spacing[i])
-            status[i] = OK
-        count = pos.shape[0]
-        node_count[i] = count
-        node_pos[i][:count] = pos
-        node_rad[i][:count] = rad
-        last = frames.shape[0] - 1
-        K.fiber_end(pos[count - 1], frames[last, :, 2].copy(), fiber_length[i], tip[i],
-                    direction[i])
+        if active[i]:
+            _physics_one(i, targets, noise, stages, robots, scenes, solves)
 
 
-def _images_py(render, roi, full, track_state, tw, th, mx, my, width, height, px_x, px_y, rot,
-            origin, tip, direction, node_pos, node_rad, node_count, static_fib, beam, opt,
-            wall_intensity, grow, tex_re, tex_im, tube_band, first_signal, field, bank, oy, ox,
-            nc, ns, fpn, lut, lut_base, lut_shift, windows, tip_px):  # pragma: no cover
-    """The tip pixel and the B-scan region of each env to ``render`` (its tracker's search
-    window, or the full frame when ``full``), into ``windows[i][:y1 - y0, :x1 - x0]``."""
-    for k in prange(render.shape[0]):
-        i = np.int64(k)
-        if not render[i]:
-            continue
-        K.pixel_of(rot[i], origin[i], tip[i], px_x, px_y, width, tip_px[i])
-        if full:
-            x0, y0, x1, y1 = 0, 0, width, height
-        else:
-            x0, y0, x1, y1 = search_window(track_state[i], tw, th, mx, my, width, height)
-        roi[i, 0], roi[i, 1], roi[i, 2], roi[i, 3] = x0, y0, x1, y1
-        count = node_count[i]
-        K.render_u8(x0, y0, x1, y1, width, height, px_x, px_y, rot[i], origin[i], tip[i],
-                    direction[i], node_pos[i][:count], node_rad[i][:count], static_fib[i],
-                    beam[i], opt[i], wall_intensity[i], grow[i], tex_re[i], tex_im[i],
-                    tube_band[i], first_signal[i], field[i], bank[i], oy[i], ox[i], nc[i], ns[i],
-                    fpn[i], lut[i], lut_base[i], lut_shift[i], windows[i][: y1 - y0, : x1 - x0])
+@njit(cache=True)
+def _render_one(j, jobs, sc, im, width, height, px_x, px_y, out):  # pragma: no cover - numba
+    """Job j: region ``jobs.roi[j]`` of its env's B-scan into ``out[j]``, the scene moved by
+    ``jobs.shift[j]`` if ``jobs.moved[j]`` (:meth:`OCTImager.render`, bit for bit)."""
+    i = jobs.env[j]
+    count = sc.node_count[i]
+    tip = sc.tip[i].copy()
+    points = sc.node_pos[i][:count].copy()
+    if jobs.moved[j]:
+        tip += jobs.shift[j]
+        points += jobs.shift[j]
+    x0, y0, x1, y1 = jobs.roi[j, 0], jobs.roi[j, 1], jobs.roi[j, 2], jobs.roi[j, 3]
+    K.render_u8(x0, y0, x1, y1, width, height, px_x, px_y, im.rot[i], im.origin[i], tip,
+                jobs.direction[j], points, sc.node_rad[i][:count], im.static_fib[i], im.beam[i],
+                im.opt[i], im.wall_intensity[i], im.grow[i], im.tex_re[i], im.tex_im[i],
+                im.tube_band[i], im.first_signal[i], im.field[i], im.bank[i], jobs.oy[j],
+                jobs.ox[j], jobs.nc[j], jobs.ns[j], im.fpn[i], im.lut[i], im.lut_base[i],
+                im.lut_shift[i], out[j, : y1 - y0, : x1 - x0])
 
 
-def _shifted_py(env, shift, direction, roi, width, height, px_x, px_y, rot, origin, tip,
-                node_pos, node_rad, node_count, static_fib, beam, opt, wall_intensity, grow,
-                tex_re, tex_im, tube_band, first_signal, field, bank, oy, ox, nc, ns, fpn, lut,
-                lut_base, lut_shift, out):  # pragma: no cover - numba
-    """Job j: region ``roi[j]`` of env ``env[j]``'s scene moved by ``shift[j]`` into ``out[j]``."""
-    for k in prange(env.shape[0]):
-        j = np.int64(k)
-        i = env[j]
-        count = node_count[i]
-        moved_tip = tip[i] + shift[j]
-        points = node_pos[i][:count] + shift[j]
-        x0, y0, x1, y1 = roi[j, 0], roi[j, 1], roi[j, 2], roi[j, 3]
-        K.render_u8(x0, y0, x1, y1, width, height, px_x, px_y, rot[i], origin[i], moved_tip,
-                    direction[j], points, node_rad[i][:count], static_fib[i], beam[i], opt[i],
-                    wall_intensity[i], grow[i], tex_re[i], tex_im[i], tube_band[i],
-                    first_signal[i], field[i], bank[i], oy[j], ox[j], nc[j], ns[j], fpn[i],
-                    lut[i], lut_base[i], lut_shift[i], out[j, : y1 - y0, : x1 - x0])
+def _render_py(jobs, scenes, imagers, width, height, px_x, px_y, out):  # pragma: no cover
+    """Every job of ``jobs`` (see :func:`_render_one`)."""
+    for k in prange(jobs.env.shape[0]):
+        _render_one(np.int64(k), jobs, scenes, imagers, width, height, px_x, px_y, out)
 
 
 # Each batched stage compiled twice: over the envs in parallel, and in one thread for a batch
 # too small to pay for waking the other one.
 _physics = njit(cache=True, parallel=True)(_physics_py)
-_images = njit(cache=True, parallel=True)(_images_py)
+_render = njit(cache=True, parallel=True)(_render_py)
 _physics_serial = njit(cache=True)(_physics_py)
-_images_serial = njit(cache=True)(_images_py)
-_shifted = njit(cache=True, parallel=True)(_shifted_py)
-_shifted_serial = njit(cache=True)(_shifted_py)
-PARALLEL_FROM = 4  # envs
+_render_serial = njit(cache=True)(_render_py)
+PARALLEL_FROM = 4  # envs (render: jobs)
 
 
 # The typed lists of the batch's arrays are built and updated through these compiled helpers:
@@ -185,7 +263,9 @@ class BatchMeasurement:
 class BatchSimulator:
     """N simulators stepped by batched compiled calls (see the module docstring).
 
-    ``full_frame``: render whole B-scans (the Image env) instead of the trackers' windows.
+    Every simulator acquires the same way: all planes or all volumes of one slice count.
+    ``full_frame``: in the plane, render whole B-scans (the Image ids) instead of the trackers'
+    search windows (as :meth:`Simulator.move`'s ``full_frame``; a volume ignores it).
     """
 
     def __init__(self, sims: Sequence[Simulator], full_frame: bool = False) -> None:
@@ -193,23 +273,25 @@ class BatchSimulator:
             raise ValueError("BatchSimulator needs at least one simulator")
         self.full_frame = full_frame
         self.sims: list[Simulator] = []
-        first = sims[0]
-        self._geometry = (first.config.imaging.shape, first.config.imaging.pixel_size_m,
-                          first.config.tracker.template_size_px,
-                          first.config.tracker.search_margin_px, first.robot.n_tubes)
+        self._geometry = _geometry(sims[0])
         self._lists: dict[str, typed.List] = {}
         self._py: dict[str, list[np.ndarray]] = {}  # the same arrays, for Python-side reads
         n = len(sims)
-        self._tip = np.zeros((n, 3))
-        self._dir = np.zeros((n, 3))
-        self._tip_px = np.zeros((n, 3))
-        self._roi = np.zeros((n, 4), dtype=np.int64)
-        self._node_count = np.zeros(n, dtype=np.int64)
         self._scalars = {k: np.zeros(n, dtype=d) for k, d in _SCALARS.items()}
         self._noisy = np.zeros(n, dtype=np.bool_)
         self.timings: dict[str, float] = {}  # s spent per stage of move(), summed over calls
         for sim in sims:
             self._append(sim)
+        lists, s = self._lists, self._scalars
+        self._stages = Stages(*(lists[f] for f in Stages._fields))
+        self._robots = Robots(*(lists[f] if f in lists else s[f] for f in Robots._fields))
+        self._scenes = Scenes(lists["node_pos"], lists["node_rad"], np.zeros(n, dtype=np.int64),
+                              np.zeros((n, 3)), np.zeros((n, 3)))
+        self._imagers = Imagers(*(lists[f] if f in lists else s[f] for f in Imagers._fields))
+        (h, w), _, (tw, th), (mx, my), _, slices = self._geometry
+        window = (h, w) if full_frame and slices is None else (th + 2 * my + 1, tw + 2 * mx + 1)
+        self._slices = slices or 1
+        self._out = np.zeros((n * self._slices, *window), dtype=np.uint8)
 
     @property
     def num_envs(self) -> int:
@@ -224,7 +306,7 @@ class BatchSimulator:
         """
         self._check(sim)
         self.sims[i] = sim
-        for name, value in self._arrays(sim).items():
+        for name, value in _arrays(sim).items():
             _put(self._lists[name], i, value)
             self._py[name][i] = value
         self._set_scalars(i, sim)
@@ -241,7 +323,7 @@ class BatchSimulator:
     def _append(self, sim: Simulator) -> None:
         self._check(sim)
         self.sims.append(sim)
-        for name, value in self._arrays(sim).items():
+        for name, value in _arrays(sim).items():
             if name in self._lists:
                 _push(self._lists[name], value)
             else:
@@ -250,35 +332,14 @@ class BatchSimulator:
         self._set_scalars(len(self.sims) - 1, sim)
 
     def _check(self, sim: Simulator) -> None:
-        geometry = (sim.config.imaging.shape, sim.config.imaging.pixel_size_m,
-                    sim.config.tracker.template_size_px, sim.config.tracker.search_margin_px,
-                    sim.robot.n_tubes)
+        geometry = _geometry(sim)
         if geometry != self._geometry:
             raise ValueError(
-                "every simulator of a batch needs the same image geometry, tracker window and "
-                f"tube count: {geometry} is not {self._geometry}"
+                "every simulator of a batch needs the same image geometry, tracker window, tube "
+                f"count and slice count (None: a plane): {geometry} is not {self._geometry}"
             )
         if sim.episode is None:
             raise ValueError("reset() a simulator before it joins a batch")
-
-    def _arrays(self, sim: Simulator) -> dict[str, np.ndarray]:
-        kin = sim.kinematics
-        h, w = sim.config.imaging.shape
-        if self.full_frame:
-            win = (h, w)
-        else:
-            tracker = sim.config.tracker
-            (tw, th), (mx, my) = tracker.template_size_px, tracker.search_margin_px
-            win = (th + 2 * my + 1, tw + 2 * mx + 1)
-        compliant = isinstance(kin, CompliantKinematics)
-        max_nodes = kin.n_nodes + 2 * sim.robot.n_tubes + 2 if compliant else kin.max_nodes
-        return {
-            **sim.actuators.batch_arrays(), **kin.batch_arrays(), **sim.imager.batch_arrays(),
-            "node_pos": np.zeros((max_nodes, 3)), "node_rad": np.zeros(max_nodes),
-            "track_state": sim.tracker.state, "window": np.zeros(win, dtype=np.uint8),
-            "limited": np.zeros(2 * sim.robot.n_tubes, dtype=np.bool_),
-            **_episode_arrays(sim.episode),
-        }  # fmt: skip
 
     def _set_scalars(self, i: int, sim: Simulator) -> None:
         kin = sim.kinematics
@@ -296,46 +357,61 @@ class BatchSimulator:
         self, q_targets: np.ndarray, rngs: Sequence[np.random.Generator], active: np.ndarray
     ) -> BatchMeasurement:
         """:meth:`Simulator.move` of every ``active`` env at ``q_targets[i]`` (N, 2n)."""
-        n = self.num_envs
-        lists, s = self._lists, self._scalars
         stages = self.move_stages(q_targets, active)
-        ok = stages.ok
+        good = np.flatnonzero(stages.ok)
         clock = time.perf_counter()
-        oy, ox = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
-        nc, ns = np.zeros(n, dtype=np.float32), np.zeros(n, dtype=np.float32)
-        for i in np.flatnonzero(ok):  # OCTImager.render's 3 uniforms, after a good solve only
-            oy[i], ox[i], c, sn = self.sims[i].imager.draw(rngs[i])
-            nc[i], ns[i] = c, sn
-        (h, w), px, (tw, th), (mx, my), _ = self._geometry
-        images = _images if n >= PARALLEL_FROM else _images_serial
+        plans = [self.sims[i].acquisition(self.full_frame) for i in good]
+        jobs = self._jobs(good, plans, rngs)
         clock = self.tick("draws", clock)
-        images(ok, self._roi, self.full_frame, lists["track_state"], tw, th, mx, my, w, h,
-                px[0], px[1], lists["rot"], lists["origin"], self._tip, self._dir,
-                lists["node_pos"], lists["node_rad"], self._node_count, lists["static_fib"],
-                lists["beam"], lists["opt"], s["wall_intensity"], lists["grow"],
-                lists["tex_re"], lists["tex_im"], s["tube_band"], lists["first_signal"],
-                lists["field"], lists["bank"], oy, ox, nc, ns, lists["fpn"], lists["lut"],
-                s["lut_base"], s["lut_shift"], lists["window"], self._tip_px)  # fmt: skip
-        good = np.flatnonzero(ok)
+        render = _render if len(jobs.env) >= PARALLEL_FROM else _render_serial
+        (h, w), px, *_ = self._geometry
+        render(jobs, self._scenes, self._imagers, w, h, px[0], px[1], self._out)
         clock = self.tick("images", clock)
-        tracks = self._track(good, self._py["window"])
-        clock = self.tick("tracking", clock)
-        measurements: list[Measurement | None] = [None] * n
-        for i, (image, track) in zip(good, tracks, strict=True):
-            sim = self.sims[i]
+        measurements: list[Measurement | None] = [None] * self.num_envs
+        n = self._slices
+        for g, i in enumerate(good):
+            sim, (roi, offsets) = self.sims[i], plans[g]
+            x0, y0, x1, y1 = roi
+            image = self._out[g * n : (g + 1) * n, : y1 - y0, : x1 - x0].copy()
             act = sim.actuators
-            measurements[i] = Measurement(act.q_actual, act.q_commanded,
-                                          bool(stages.limited[i].any()),
-                                          self._tip_px[i].copy(), track, image,
-                                          sim.stage_motion_s(act.q_actual), sim.frame_s)
-        self.tick("bookkeeping", clock)
-        return BatchMeasurement(ok, stages.errors, measurements)
+            q = act.q_actual
+            measurements[i] = sim.measurement(q, act.q_commanded, bool(stages.limited[i].any()),
+                                              sim.stage_motion_s(q),
+                                              image[0] if offsets is None else image, roi,
+                                              offsets)  # fmt: skip
+        self.tick("tracking", clock)
+        return BatchMeasurement(stages.ok, stages.errors, measurements)
+
+    def _jobs(self, good: np.ndarray, plans: list[tuple[Any, np.ndarray | None]],
+              rngs: Sequence[np.random.Generator]) -> Jobs:
+        """The image jobs of the envs ``good`` (one per slice) and their noise draws, made from
+        each env's stream in job order (what :meth:`OCTImager.render` draws, frame by frame)."""
+        count = len(good) * self._slices
+        jobs = Jobs(np.repeat(good, self._slices).astype(np.int64),
+                    np.zeros((count, 4), dtype=np.int64), np.zeros(count, dtype=np.bool_),
+                    np.zeros((count, 3)), np.zeros((count, 3)), np.zeros(count, dtype=np.int64),
+                    np.zeros(count, dtype=np.int64), np.zeros(count, dtype=np.float32),
+                    np.zeros(count, dtype=np.float32))  # fmt: skip
+        n = self._slices
+        for g, (i, (roi, offsets)) in enumerate(zip(good, plans, strict=True)):
+            sim = self.sims[i]
+            rows = slice(g * n, (g + 1) * n)
+            jobs.roi[rows] = roi
+            d = sim.state.fiber_direction
+            if offsets is None:
+                jobs.direction[rows] = d
+            else:  # a slice's scene is state.moved(shift), which renormalises the direction
+                jobs.moved[rows] = True
+                jobs.direction[rows] = d / float(np.linalg.norm(d))
+                jobs.shift[rows] = [-float(z) * sim.volume.normal for z in offsets]
+            for j in range(g * n, (g + 1) * n):
+                jobs.oy[j], jobs.ox[j], jobs.nc[j], jobs.ns[j] = sim.imager.draw(rngs[i])
+        return jobs
 
     def move_stages(self, q_targets: np.ndarray, active: np.ndarray) -> BatchStages:
         """:meth:`Simulator.move_stages` of every ``active`` env at ``q_targets[i]`` (N, 2n):
         stages, kinematics, and each solved env's ``sim.state``, in one compiled call."""
         n = self.num_envs
-        lists, s = self._lists, self._scalars
         targets = np.ascontiguousarray(q_targets, dtype=np.float64)
         noise = np.zeros_like(targets)
         stepped = np.flatnonzero(active)
@@ -346,61 +422,25 @@ class BatchSimulator:
                              f"{targets.shape} (non-finite rows {bad})")  # fmt: skip
         for i in stepped[self._noisy[stepped]]:  # the draws of Actuators.command, env by env
             noise[i] = self.sims[i].actuators.draw_scatter()  # the stages' own stream
-        status = np.zeros(n, dtype=np.int64)
-        done, shots = np.zeros(n), np.zeros(n, dtype=np.int64)
-        cold = np.zeros(n, dtype=np.bool_)
+        solves = Solves(np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n, dtype=np.int64),
+                        np.zeros(n, dtype=np.bool_))
         active = np.ascontiguousarray(active, dtype=np.bool_)
         physics = _physics if n >= PARALLEL_FROM else _physics_serial
         clock = time.perf_counter()
-        physics(active, targets, noise, lists["q_cmd"], lists["q_out"], lists["q_sc"],
-                 lists["q_act"], lists["limited"], lists["max_step"], lists["quantum"],
-                 lists["drive"], lists["play"],
-                 lists["lim_a"], lists["lim_b"], s["model"], lists["robot"], lists["warm_q"],
-                 lists["warm_c"], lists["has_warm"], lists["solver"], s["rigid_spacing"],
-                 s["fiber_length"], lists["node_pos"], lists["node_rad"], self._node_count,
-                 self._tip, self._dir, status, done, shots, cold)  # fmt: skip
-        ok = active & (status == OK)
+        physics(active, targets, noise, self._stages, self._robots, self._scenes, solves)
+        ok = active & (solves.status == OK)
         errors: list[KinematicsError | None] = [None] * n
         for i in stepped[~ok[stepped]]:
-            errors[i] = _error(self.sims[i], status[i], done[i], shots[i], cold[i])
-        py = self._py
+            errors[i] = _error(self.sims[i], *(v[i] for v in solves))
+        py, sc = self._py, self._scenes
         for i in np.flatnonzero(ok):
-            count = self._node_count[i]
+            count = sc.node_count[i]
             self.sims[i].state = SceneState.of_unit(
-                self._tip[i].copy(), self._dir[i].copy(), py["node_pos"][i][:count].copy(),
+                sc.tip[i].copy(), sc.direction[i].copy(), py["node_pos"][i][:count].copy(),
                 py["node_rad"][i][:count].copy())  # fmt: skip
         self.tick("physics", clock)
         limited = np.array([py["limited"][i] for i in range(n)])
         return BatchStages(ok, errors, limited)
-
-    def render_shifted(self, env: np.ndarray, shift_m: np.ndarray, direction: np.ndarray,
-                       roi: np.ndarray, rngs: Sequence[np.random.Generator],
-                       out: np.ndarray) -> None:
-        """Region ``roi[j]`` of env ``env[j]``'s B-scan of its scene translated by
-        ``shift_m[j]`` (base frame, m), with fiber direction ``direction[j]`` (unit), into
-        ``out[j]`` (uint8; rows and columns beyond the region untouched), all J in one parallel
-        compiled call: :meth:`OCTImager.render` of ``state.moved(shift)`` for each, bit for bit
-        (the noise draws from ``rngs[env[j]]`` in the order of j)."""
-        jobs = env.shape[0]
-        clock = time.perf_counter()
-        oy, ox = np.zeros(jobs, dtype=np.int64), np.zeros(jobs, dtype=np.int64)
-        nc, ns = np.zeros(jobs, dtype=np.float32), np.zeros(jobs, dtype=np.float32)
-        for j, i in enumerate(env):
-            oy[j], ox[j], c, sn = self.sims[i].imager.draw(rngs[i])
-            nc[j], ns[j] = c, sn
-        (h, w), px, *_ = self._geometry
-        lists, s = self._lists, self._scalars
-        clock = self.tick("draws", clock)
-        shifted = _shifted if jobs >= PARALLEL_FROM else _shifted_serial
-        shifted(np.ascontiguousarray(env, dtype=np.int64), shift_m, direction,
-                 np.ascontiguousarray(roi, dtype=np.int64), w, h, px[0], px[1], lists["rot"],
-                 lists["origin"], self._tip, lists["node_pos"], lists["node_rad"],
-                 self._node_count, lists["static_fib"], lists["beam"], lists["opt"],
-                 s["wall_intensity"], lists["grow"], lists["tex_re"], lists["tex_im"],
-                 s["tube_band"], lists["first_signal"], lists["field"], lists["bank"], oy, ox,
-                 nc, ns, lists["fpn"], lists["lut"], s["lut_base"], s["lut_shift"],
-                 out)  # fmt: skip
-        self.tick("images", clock)
 
     def tick(self, stage: str, since: float) -> float:
         """Add the time since ``since`` to ``timings[stage]`` (s); returns now."""
@@ -408,23 +448,27 @@ class BatchSimulator:
         self.timings[stage] = self.timings.get(stage, 0.0) + now - since
         return now
 
-    def _track(self, good: np.ndarray, windows: list[np.ndarray]) -> list[tuple[np.ndarray, Any]]:
-        """(image, TrackResult) of each env in ``good``: the NCC of its tracker on its window.
 
-        One env after the other: OpenCV's ``matchTemplate`` releases the GIL, but two threads
-        measured no faster here (the Python around it serialises them).
-        """
+def _geometry(sim: Simulator) -> tuple[Any, ...]:
+    """What every simulator of one batch shares: image shape and pixel size, tracker template
+    and margin, tube count, slice count (None: a plane)."""
+    c = sim.config
+    return (c.imaging.shape, c.imaging.pixel_size_m, c.tracker.template_size_px,
+            c.tracker.search_margin_px, sim.robot.n_tubes,
+            None if c.volume is None else c.volume.n_slices)  # fmt: skip
 
-        def one(i: int) -> tuple[np.ndarray, Any]:
-            x0, y0, x1, y1 = (int(v) for v in self._roi[i])
-            image = windows[i][: y1 - y0, : x1 - x0].copy()
-            tracker = self.sims[i].tracker
-            if self.full_frame:
-                sx0, sy0, sx1, sy1 = tracker.search_roi()
-                return image, tracker.track(image[sy0:sy1, sx0:sx1], sx0, sy0)
-            return image, tracker.track(image, x0, y0)
 
-        return [one(i) for i in good]
+def _arrays(sim: Simulator) -> dict[str, np.ndarray]:
+    """The simulator's arrays the batch shares (by the packs' field names), and its node buffers."""
+    kin = sim.kinematics
+    compliant = isinstance(kin, CompliantKinematics)
+    max_nodes = kin.n_nodes + 2 * sim.robot.n_tubes + 2 if compliant else kin.max_nodes
+    return {
+        **sim.actuators.batch_arrays(), **kin.batch_arrays(), **sim.imager.batch_arrays(),
+        "node_pos": np.zeros((max_nodes, 3)), "node_rad": np.zeros(max_nodes),
+        "limited": np.zeros(2 * sim.robot.n_tubes, dtype=np.bool_),
+        **_episode_arrays(sim.episode),
+    }  # fmt: skip
 
 
 _SCALARS = {

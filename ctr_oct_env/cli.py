@@ -457,7 +457,6 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
 
 
 def _claim(args: argparse.Namespace) -> int:
-    from ctr_oct_env.agents.evaluate3d import SHIPPED_3D, write_claims_3d
     from ctr_oct_env.agents.export import (
         CLAIM_EPISODES,
         export_model,
@@ -466,10 +465,9 @@ def _claim(args: argparse.Namespace) -> int:
     )
     from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED
 
-    shipped = {**SHIPPED, **SHIPPED_3D}
-    folder = MODELS_DIR / shipped[args.model] if args.model in shipped else Path(args.model)
+    folder = MODELS_DIR / SHIPPED[args.model] if args.model in SHIPPED else Path(args.model)
     refusal = None
-    if args.model in shipped or folder.resolve().parent == MODELS_DIR.resolve():
+    if args.model in SHIPPED or folder.resolve().parent == MODELS_DIR.resolve():
         refusal = f"{folder} is a shipped model: rewriting its meta.json needs --force"
     elif args.episodes < CLAIM_EPISODES and not args.check_only:
         refusal = (f"--episodes {args.episodes} is fewer than the protocol's {CLAIM_EPISODES}: "
@@ -489,8 +487,7 @@ def _claim(args: argparse.Namespace) -> int:
     if args.run is not None:
         folder = export_model(args.run, folder)
         print(f"exported {args.run} to {folder}/")
-    measure = write_claims_3d if args.model in SHIPPED_3D else write_claims
-    claimed = measure(folder, episodes=args.episodes)
+    claimed = write_claims(folder, episodes=args.episodes)
     keys = ("success_rate", "success_rate_randomized", "final_error_median_um")
     print(f"{folder}/meta.json claimed: " + ", ".join(f"{k} {claimed[k]:.3g}" for k in keys))
     return 0

@@ -99,6 +99,7 @@ class EpisodeRecord:
     errors_um: list[float] = field(default_factory=list)  # true error after each iteration
     tip_path_px: list[list[float]] = field(default_factory=list)  # true tip (x, y) per iteration
     target_px: list[float] = field(default_factory=list)
+    bench_s: float = float("nan")  # the episode's time on the instrument (stage moves, images), s
 
     def summary(self) -> dict[str, Any]:
         """The scalar fields (for CSV rows)."""
@@ -195,6 +196,7 @@ def _record(
         errors_um=[float(e) for e in slot.errors],
         tip_path_px=slot.path,
         target_px=info["target_px"].tolist(),
+        bench_s=float(info["episode_bench_s"]),
     )
 
 
@@ -365,8 +367,8 @@ def kernels_cached(episodes: int) -> bool:
     from ctr_oct_env import batch
 
     parallel = max(1, min(BATCH_ENVS, episodes)) >= batch.PARALLEL_FROM
-    kernels = (batch._physics, batch._images) if parallel else (
-        batch._physics_serial, batch._images_serial)  # fmt: skip
+    kernels = (batch._physics, batch._render) if parallel else (
+        batch._physics_serial, batch._render_serial)  # fmt: skip
     try:
         return all(_kernel_cached(k) for k in kernels)
     except Exception:  # an internal of numba changed: assume nothing is cached

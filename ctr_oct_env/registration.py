@@ -23,9 +23,9 @@ _ENTRY_POINTS_3D = {
     "CTROCT3D-Image-v0": "ctr_oct_env.envs.image3d:Image3DEnv",
 }
 _VECTOR_ENTRY_POINTS.update({
-    "CTROCT3D-Coords-v0": "ctr_oct_env.envs.vector3d:Coords3DVectorEnv",
-    "CTROCT3D-Goal-v0": "ctr_oct_env.envs.vector3d:Goal3DVectorEnv",
-    "CTROCT3D-Image-v0": "ctr_oct_env.envs.vector3d:Image3DVectorEnv",
+    "CTROCT3D-Coords-v0": "ctr_oct_env.envs.vector:Coords3DVectorEnv",
+    "CTROCT3D-Goal-v0": "ctr_oct_env.envs.vector:Goal3DVectorEnv",
+    "CTROCT3D-Image-v0": "ctr_oct_env.envs.vector:Image3DVectorEnv",
 })
 ENV3D_IDS: tuple[str, ...] = tuple(_ENTRY_POINTS_3D)
 

@@ -292,48 +292,54 @@ class Simulator:
         stack, track, true tip [x_px, y_px, out_of_plane_m])."""
         if self.episode is None or self.state is None:
             raise RuntimeError("Simulator.observe() called before reset_imaging()")
-        if self.volume_tracker is not None:
-            stack, roi, offsets = self.acquire(rng)
-            return stack, *self._track_stack(stack, roi, offsets)
-        roi = None if full_frame else self.tracker.search_roi()
-        image = self.imager.render(self.episode, self.state, rng, roi=roi)
-        track = self.tracker.update(image, (0, 0) if roi is None else roi[:2])
-        return image, track, self.imager.tip_pixel(self.state)
+        image, roi, offsets = self.acquire(rng, full_frame)
+        return image, *self._track(image, roi, offsets)
 
-    def acquisition(self) -> tuple[tuple[int, int, int, int], np.ndarray]:
-        """The next C-scan: the search window (x0, y0, x1, y1) px and the slice offsets (m)."""
+    def acquisition(self, full_frame: bool = False
+                    ) -> tuple[tuple[int, int, int, int], np.ndarray | None]:
+        """The next acquisition: its window (x0, y0, x1, y1) px and the slice offsets (m). In
+        the plane the tracker's search window (the whole B-scan when ``full_frame``) and no
+        offsets; in a volume the search window and the C-scan's slices around the last depth."""
+        if self.volume_tracker is None:
+            h, w = self.config.imaging.shape
+            return ((0, 0, w, h) if full_frame else self.tracker.search_roi()), None
         return self.volume_tracker.search_roi(), self.volume.offsets_m(self.volume_tracker.z_m)
 
-    def acquire(self, rng: np.random.Generator
-                ) -> tuple[np.ndarray, tuple[int, int, int, int], np.ndarray]:
-        """The stack around the last estimate: (stack, window, offsets), see :meth:`acquisition`."""
-        roi, offsets = self.acquisition()
+    def acquire(self, rng: np.random.Generator, full_frame: bool = False
+                ) -> tuple[np.ndarray, tuple[int, int, int, int], np.ndarray | None]:
+        """The next acquisition made: (image or stack, window, offsets), see :meth:`acquisition`."""
+        roi, offsets = self.acquisition(full_frame)
+        if offsets is None:
+            return self.imager.render(self.episode, self.state, rng, roi=roi), roi, None
         stack = self.volume.render_stack(self.episode, self.state, rng, self.volume_tracker.z_m,
                                          roi)
         return stack, roi, offsets
 
     def measurement(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
-                    stack: np.ndarray, roi: tuple[int, int, int, int], offsets_m: np.ndarray
-                    ) -> Measurement:
-        """A volume iteration's record: the stages' result, then ``stack`` (acquired over
-        ``roi`` at ``offsets_m``) tracked."""
-        track, tip = self._track_stack(stack, roi, offsets_m)
+                    image: np.ndarray, roi: tuple[int, int, int, int],
+                    offsets_m: np.ndarray | None = None) -> Measurement:
+        """An iteration's record: the stages' result, then ``image`` tracked (a B-scan region
+        over ``roi``, or a volume's stack over ``roi`` at ``offsets_m``)."""
+        track, tip = self._track(image, roi, offsets_m)
+        if offsets_m is None:
+            return Measurement(q, q_cmd, limited, tip, track, image, motion_s, self.frame_s)
         imaging_s = self.volume.acquisition_s(roi[2] - roi[0])
-        return Measurement(q, q_cmd, limited, tip, track, stack, motion_s, imaging_s,
+        return Measurement(q, q_cmd, limited, tip, track, image, motion_s, imaging_s,
                            tuple(int(v) for v in roi), np.asarray(offsets_m, dtype=np.float64))
 
-    def _track_stack(self, stack: np.ndarray, roi: tuple[int, int, int, int],
-                     offsets_m: np.ndarray) -> tuple[Any, np.ndarray]:
-        """The 3-D track of ``stack`` and the true tip [x_px, y_px, out_of_plane_m]."""
-        track = self.volume_tracker.update(stack, roi[:2], offsets_m)
+    def _track(self, image: np.ndarray, roi: tuple[int, int, int, int],
+               offsets_m: np.ndarray | None) -> tuple[Any, np.ndarray]:
+        """The track of ``image`` (a plane's region, or a stack at ``offsets_m``) and the true
+        tip [x_px, y_px, out_of_plane_m]."""
+        if offsets_m is None:
+            track = self.tracker.update(image, roi[:2])
+        else:
+            track = self.volume_tracker.update(image, roi[:2], offsets_m)
         return track, self.imager.tip_pixel(self.state)
 
     def _measure(self, q: np.ndarray, q_cmd: np.ndarray, limited: bool, motion_s: float,
                  rng: np.random.Generator, full: bool) -> Measurement:
-        if self.volume is not None:
-            return self.measurement(q, q_cmd, limited, motion_s, *self.acquire(rng))
-        image, track, tip = self.observe(rng, full)
-        return Measurement(q, q_cmd, limited, tip, track, image, motion_s, self.frame_s)
+        return self.measurement(q, q_cmd, limited, motion_s, *self.acquire(rng, full))
 
     def frame(self, rng: np.random.Generator, z_m: float | None = None) -> np.ndarray:
         """The full current B-scan (uint8, 350 × 500) with noise drawn from ``rng``; ``z_m``:

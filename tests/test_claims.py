@@ -30,7 +30,7 @@ from ctr_oct_env.agents.replay import (
     replay_check,
 )
 
-FOLDERS = {**SHIPPED, **evaluate3d.SHIPPED_3D}
+FOLDERS = SHIPPED
 SHIPPED_HERE = sorted(n for n, d in FOLDERS.items() if (MODELS_DIR / d / "meta.json").is_file())
 
 

@@ -15,7 +15,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import ctr_oct_env
 from ctr_oct_env import ENV3D_IDS, ENV_IDS
 from ctr_oct_env.config import ConfigError
-from ctr_oct_env.registration import MAX_EPISODE_STEPS
+from ctr_oct_env.registration import ENV3D_IDS_V1, MAX_EPISODE_STEPS, latest
 from ctr_oct_env.tasks import LOST, OUT_OF_FIELD, REACHED, TASKS, is_failure
 
 CASES = [(env_id, task) for env_id in ENV_IDS for task in TASKS]
@@ -96,6 +96,31 @@ def test_observations_stay_in_space_and_info_is_complete(env_id: str) -> None:
             assert key in info
         if len(rest) == 4 and (rest[1] or rest[2]):
             assert "reason" in info or rest[2]
+
+
+INFO_SCHEMA = {  # what every id's info reports, plane or volume (shape of the value, () scalar)
+    "is_success": (), "error_um": (), "tracked_error_um": (), "tip": (3,), "tracked": (3,),
+    "target": (3,), "tip_px": (2,), "tracked_px": (2,), "target_px": (2,),
+    "out_of_plane_um": (), "bench_s": (), "imaging_s": (), "motion_s": (),
+    "episode_bench_s": (), "score": (), "q": (6,), "actuator_limited": (), "failure": (),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("env_id", [latest(i) for i in (*ENV_IDS, *ENV3D_IDS)])
+def test_every_id_reports_one_info_schema(env_id: str) -> None:
+    env = gym.make(env_id)
+    _, first = env.reset(seed=2)
+    *_, info = env.step(env.action_space.sample())
+    for record in (first, info):
+        shapes = {k: np.shape(record[k]) for k in INFO_SCHEMA if k in record}
+        assert shapes == INFO_SCHEMA
+        assert np.array_equal(record["tip_px"], record["tip"][:2])
+        assert np.array_equal(record["target_px"], record["target"][:2])
+        assert record["out_of_plane_um"] == pytest.approx(record["tip"][2] * 1e6)
+    if env_id in ENV3D_IDS_V1:
+        assert info["error_xyz_um"].shape == (3,)
+    else:  # a plane's tracker and target lie in the B-scan
+        assert info["tracked"][2] == 0.0 and info["target"][2] == 0.0
 
 
 @pytest.mark.slow

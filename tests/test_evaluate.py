@@ -216,14 +216,13 @@ def test_bootstrap_intervals_bracket_the_estimate():
 
 @pytest.mark.parametrize(("name", "folder"), [("pixel", "ppo_image"), ("sac3d", "sac_coords3d")])
 def test_claim_from_a_run_exports_into_the_shipped_folder(name, folder, monkeypatch, tmp_path):
-    from ctr_oct_env.agents import evaluate3d, export, loading
+    from ctr_oct_env.agents import export, loading
 
     calls = []
     monkeypatch.setattr(loading, "MODELS_DIR", tmp_path)
     monkeypatch.setattr(export, "export_model", lambda run, dest: calls.append(dest) or dest)
     fake = {"success_rate": 1.0, "success_rate_randomized": 1.0, "final_error_median_um": 1.0}
     monkeypatch.setattr(export, "write_claims", lambda f, episodes: fake)
-    monkeypatch.setattr(evaluate3d, "write_claims_3d", lambda f, episodes: fake)
     assert cli.main(["claim", name, "--from-run", str(tmp_path / "run")]) == 2
     assert calls == []  # a shipped model is rewritten only with --force
     assert cli.main(["claim", name, "--from-run", str(tmp_path / "run"), "--force"]) == 0

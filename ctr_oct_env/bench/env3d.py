@@ -4,7 +4,7 @@ Single envs (``gym.make``) of each 3-D id and, in the same run as the reference,
 ``CTROCT-Coords-v1``; compliant kinematics, the C-scan stack and the 3-D tracker, resets
 included; a warm-up builds the sample pool and compiles first. Actions follow the fixed smooth
 sweep of ``ctr-oct bench env``. Also the 3-D coordinate env as the native vector env
-(:mod:`ctr_oct_env.envs.vector3d`, N = 4 and 16 in one process) and in two worker processes
+(:mod:`ctr_oct_env.envs.vector`, N = 4 and 16 in one process) and in two worker processes
 (``gym.make_vec(..., vectorization_mode="async")``, one per core here), the share of a single
 step spent in the stack (rendering and NCC of every slice), and where a native step of N = 16
 goes.

@@ -341,23 +341,26 @@ class CTROCTEnv(MeasuredStep, gym.Env):
 
     # -- pieces of a step --
     def _info_extra(self, m: Measurement, errors: Errors) -> dict[str, Any]:
-        """The positions in ``info``: in the plane px (x, y) and the out-of-plane distance; in
-        a volume per-axis errors and points [x_px, y_px, z_m]."""
-        if self.volume:
-            return {
-                "search_found": bool(self.sim.volume_tracker.found),
-                "error_xyz_um": errors.true_um.copy(),
-                "tracked_error_xyz_um": errors.tracked_um.copy(),
-                "tip": m.tip.copy(),
-                "tracked": m.tracked,
-                "target": self.target.copy(),
-            }
-        return {
+        """The positions in ``info``, one schema for a plane and a volume: points
+        [x_px, y_px, z_m] (``tip``, ``tracked``, ``target``; z is the out-of-plane distance, 0
+        for a plane's tracked tip and target), their (x, y) px (``tip_px``, ``tracked_px``,
+        ``target_px``) and the true tip's out-of-plane distance; a volume adds its per-axis
+        errors and whether the start's search C-scan saw the tip."""
+        target = self.target if self.volume else np.append(self.target, 0.0)
+        info = {
+            "tip": m.tip.copy(),
+            "tracked": m.tracked,
+            "target": target.copy(),
             "tip_px": m.tip[:2].copy(),
             "out_of_plane_um": float(m.tip[2] * 1e6),
             "tracked_px": m.tracked_px,
-            "target_px": self.target.copy(),
+            "target_px": target[:2].copy(),
         }
+        if self.volume:
+            info.update(search_found=bool(self.sim.volume_tracker.found),
+                        error_xyz_um=errors.true_um.copy(),
+                        tracked_error_xyz_um=errors.tracked_um.copy())
+        return info
 
     # -- episodes --
     @property

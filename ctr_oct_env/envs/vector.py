@@ -1,12 +1,13 @@
 """Native vector envs: N CTROCT envs of one id stepped in one call (Gymnasium 1.x ``VectorEnv``).
 
 ``gym.make_vec("CTROCT-Coords-v1", num_envs=N, vectorization_mode="vector_entry_point")`` (and
-the same for the Image and Goal ids) builds a :class:`CTROCTVectorEnv`. Each sub-env is the
-id's own env class (its episode rules, seeds, domain randomization and observations); their
+the same for every other id, plane or volume) builds a :class:`CTROCTVectorEnv`. Each sub-env is
+the id's own env class (its episode rules, seeds, domain randomization and observations); their
 simulators are stepped together by a :class:`~ctr_oct_env.batch.BatchSimulator`, whose compiled
-stages are the single simulator's. The observations, rewards, ends and ``info`` are those of N
-single envs made with ``gym.make`` and the same seeds, bit for bit (``tests/test_vector.py``),
-in Gymnasium's vector ``info`` layout (arrays with ``_key`` masks).
+stages are the single simulator's (every slice of every env's C-scan in one parallel call).
+The observations, rewards, ends and ``info`` are those of N single envs made with ``gym.make``
+and the same seeds, bit for bit (``tests/test_vector.py``), in Gymnasium's vector ``info``
+layout (arrays with ``_key`` masks).
 
 Autoreset is ``SAME_STEP`` (declared in ``metadata``): an env whose episode ends is reset in the
 same step; the step returns its first observation of the new episode, with the last one in
@@ -31,8 +32,10 @@ from gymnasium.vector.utils import batch_space, concatenate, create_empty_array
 from ctr_oct_env.batch import BatchSimulator
 from ctr_oct_env.envs.base import ConfigLike
 from ctr_oct_env.envs.coords import CoordsEnv
+from ctr_oct_env.envs.coords3d import Coords3DEnv, Goal3DEnv
 from ctr_oct_env.envs.goal import GoalEnv
 from ctr_oct_env.envs.image import ImageEnv
+from ctr_oct_env.envs.image3d import Image3DEnv
 from ctr_oct_env.registration import MAX_EPISODE_STEPS
 from ctr_oct_env.tasks import solver_failure
 
@@ -46,7 +49,7 @@ class CTROCTVectorEnv(VectorEnv):
         "autoreset_mode": AutoresetMode.SAME_STEP,
         "render_modes": [],
     }
-    env_class: ClassVar[type[Any]]  # a CTROCTEnv (3-D: a CTROCT3DEnv) subclass
+    env_class: ClassVar[type[Any]]  # a CTROCTEnv subclass
 
     def __init__(
         self,
@@ -80,7 +83,7 @@ class CTROCTVectorEnv(VectorEnv):
         self._obs = create_empty_array(self.single_observation_space, self.num_envs)
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._needs_reset = np.ones(self.num_envs, dtype=np.bool_)
-        self._batch: Any = None  # BatchSimulator (3-D: BatchSimulator3D), after the first reset
+        self._batch: BatchSimulator | None = None  # after the first reset
         self.reset_s = 0.0  # s spent in sub-env resets (the profile of ctr-oct bench env)
         # per env, for adapters that want SB3-style infos: the info of the last step (of the new
         # episode after an autoreset) and, for an env that ended this step, its last obs/info
@@ -192,7 +195,7 @@ class CTROCTVectorEnv(VectorEnv):
     def _make_env(self, config: ConfigLike, task: str | None) -> Any:
         return self.env_class(config=config, task=task, version=self.version)
 
-    def _make_batch(self) -> Any:
+    def _make_batch(self) -> BatchSimulator:
         """The batched simulator of the sub-envs (after each has been reset once)."""
         return BatchSimulator([e.sim for e in self.envs], self.envs[0].needs_full_frame)
 
@@ -247,3 +250,22 @@ class GoalVectorEnv(CTROCTVectorEnv):
     def compute_reward(self, achieved_goal: Any, desired_goal: Any, info: Any) -> Any:
         """The Goal env's batched ``compute_reward`` (the same rule for every sub-env)."""
         return self.envs[0].compute_reward(achieved_goal, desired_goal, info)
+
+
+class Coords3DVectorEnv(CTROCTVectorEnv):
+    """``CTROCT3D-Coords-v1`` × N (see :class:`~ctr_oct_env.envs.coords3d.Coords3DEnv`)."""
+
+    env_class = Coords3DEnv
+
+
+class Goal3DVectorEnv(CTROCTVectorEnv):
+    """``CTROCT3D-Goal-v1`` × N (see :class:`~ctr_oct_env.envs.coords3d.Goal3DEnv`)."""
+
+    env_class = Goal3DEnv
+    compute_reward = GoalVectorEnv.compute_reward  # the sub-envs' batched rule
+
+
+class Image3DVectorEnv(CTROCTVectorEnv):
+    """``CTROCT3D-Image-v1`` × N (see :class:`~ctr_oct_env.envs.image3d.Image3DEnv`)."""
+
+    env_class = Image3DEnv
