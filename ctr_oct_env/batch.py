@@ -12,9 +12,10 @@ B-scan for the Image ids) and one job per slice in a volume (slice k: the scene 
 The compiled stages are the very functions the single simulator calls, on the same arrays (the
 batch holds references to each simulator's own state arrays and updates them in place), so every
 env evolves bit for bit as its simulator alone would (``tests/test_vector.py``), and a simulator
-stays usable on its own between batched steps (resets are done on it directly). The kernels take
-named parameter packs (:class:`Stages`, :class:`Robots`, :class:`Scenes`, :class:`Imagers`,
-:class:`Jobs`): row i of a pack's field is env i (job j for :class:`Jobs`).
+stays usable on its own between batched steps (resets are done on it directly). The kernels'
+arguments are named parameter packs (:class:`Stages`, :class:`Robots`, :class:`Scenes`,
+:class:`Solves`, :class:`Imagers`, :class:`Jobs`), row i of a field env i (job j for
+:class:`Jobs`), handed over field by field.
 """
 
 from __future__ import annotations
@@ -129,88 +130,91 @@ class Imagers(NamedTuple):
 class Jobs(NamedTuple):
     """The images to render, job j of env ``env[j]``: its region ``roi[j]`` (x0, y0, x1, y1) px,
     the scene moved by ``shift[j]`` (m, base frame) when ``moved[j]``, the fiber direction
-    ``direction[j]`` (unit), and the frame's noise draws (bank offsets, phase cosine and sine)."""
+    ``slice_direction[j]`` (unit), and the frame's noise draws (bank offsets, phase cosine and
+    sine)."""
 
     env: Any
     roi: Any
     moved: Any
     shift: Any
-    direction: Any
+    slice_direction: Any
     oy: Any
     ox: Any
     nc: Any
     ns: Any
 
 
-@njit(cache=True)
-def _physics_one(i, targets, noise, st, rb, sc, sv):  # pragma: no cover - numba
-    """Env i: stages, then kinematics and the fiber end (nodes into ``sc``, status into ``sv``)."""
-    stage_step(targets[i], st.q_cmd[i], st.q_out[i], st.q_sc[i], st.max_step[i], st.quantum[i],
-               st.drive[i], st.play[i], noise[i], st.lim_a[i], st.lim_b[i], st.q_act[i],
-               st.limited[i])
-    r = rb.robot[i]
-    q = st.q_act[i]
-    if rb.model[i] == COMPLIANT:
-        s = rb.solver[i]
-        status, done, shots, cold, _, alpha, beta, _, _ = solve_warm(
-            q, r[0], r[1], r[2], r[3], r[4], r[5], int(s[0]), s[1], int(s[2]), s[3], s[4],
-            int(s[5]), rb.warm_q[i], rb.warm_c[i], rb.has_warm[i])
-        sv.status[i], sv.done[i], sv.shots[i], sv.cold[i] = status, done, shots, cold
-        if status != OK:
-            return
-        _, pos, frames, _, rad = nodes(rb.warm_c[i], alpha, beta, r[1], r[2], r[3], r[4], r[5],
-                                       int(s[0]), r[6])
-    else:
-        n = r.shape[1]
-        alpha = np.empty(n)
-        beta = np.empty(n)
-        for t in range(n):
-            alpha[t] = q[2 * t]
-            beta[t] = r[0, t] + q[2 * t + 1]
-        _, pos, frames, rad = _rigid_backbone(alpha, beta, r[1], r[2], r[3], r[4], r[6],
-                                              rb.rigid_spacing[i])
-        sv.status[i] = OK
-    count = pos.shape[0]
-    sc.node_count[i] = count
-    sc.node_pos[i][:count] = pos
-    sc.node_rad[i][:count] = rad
-    last = frames.shape[0] - 1
-    K.fiber_end(pos[count - 1], frames[last, :, 2].copy(), rb.fiber_length[i], sc.tip[i],
-                sc.direction[i])
-
-
-def _physics_py(active, targets, noise, stages, robots, scenes, solves):  # pragma: no cover
-    """Stages, kinematics and fiber end of every ``active`` env (see :func:`_physics_one`)."""
+# The kernels take the packs' fields flat, in the packs' order (the callers splat the packs):
+# numba unboxes a tuple argument through Python on every call, which costs more than the work
+# of a small batch, while array and typed-list arguments take its fast path.
+def _physics_py(active, targets, noise,
+                q_cmd, q_out, q_sc, q_act, limited, max_step, quantum, drive, play, lim_a, lim_b,
+                model, robot, warm_q, warm_c, has_warm, solver, rigid_spacing, fiber_length,
+                node_pos, node_rad, node_count, tip, direction,
+                status, done, shots, cold):  # pragma: no cover - numba
+    """Stages, then kinematics and the fiber end, of every ``active`` env (the fields of
+    :class:`Stages`, :class:`Robots`, :class:`Scenes` and :class:`Solves`): writes the nodes,
+    the fiber end and a status per env (0: OK)."""
     for k in prange(active.shape[0]):
         i = np.int64(k)  # prange counts unsigned; typed lists index signed
-        if active[i]:
-            _physics_one(i, targets, noise, stages, robots, scenes, solves)
+        if not active[i]:
+            continue
+        stage_step(targets[i], q_cmd[i], q_out[i], q_sc[i], max_step[i], quantum[i], drive[i],
+                   play[i], noise[i], lim_a[i], lim_b[i], q_act[i], limited[i])
+        r = robot[i]
+        q = q_act[i]
+        if model[i] == COMPLIANT:
+            sv = solver[i]
+            st, dn, sh, cd, _, alpha, beta, _, _ = solve_warm(
+                q, r[0], r[1], r[2], r[3], r[4], r[5], int(sv[0]), sv[1], int(sv[2]), sv[3],
+                sv[4], int(sv[5]), warm_q[i], warm_c[i], has_warm[i])
+            status[i], done[i], shots[i], cold[i] = st, dn, sh, cd
+            if st != OK:
+                continue
+            _, pos, frames, _, rad = nodes(warm_c[i], alpha, beta, r[1], r[2], r[3], r[4], r[5],
+                                           int(sv[0]), r[6])
+        else:
+            n = r.shape[1]
+            alpha = np.empty(n)
+            beta = np.empty(n)
+            for t in range(n):
+                alpha[t] = q[2 * t]
+                beta[t] = r[0, t] + q[2 * t + 1]
+            _, pos, frames, rad = _rigid_backbone(alpha, beta, r[1], r[2], r[3], r[4], r[6],
+                                                  rigid_spacing[i])
+            status[i] = OK
+        count = pos.shape[0]
+        node_count[i] = count
+        node_pos[i][:count] = pos
+        node_rad[i][:count] = rad
+        last = frames.shape[0] - 1
+        K.fiber_end(pos[count - 1], frames[last, :, 2].copy(), fiber_length[i], tip[i],
+                    direction[i])
 
 
-@njit(cache=True)
-def _render_one(j, jobs, sc, im, width, height, px_x, px_y, out):  # pragma: no cover - numba
-    """Job j: region ``jobs.roi[j]`` of its env's B-scan into ``out[j]``, the scene moved by
-    ``jobs.shift[j]`` if ``jobs.moved[j]`` (:meth:`OCTImager.render`, bit for bit)."""
-    i = jobs.env[j]
-    count = sc.node_count[i]
-    tip = sc.tip[i].copy()
-    points = sc.node_pos[i][:count].copy()
-    if jobs.moved[j]:
-        tip += jobs.shift[j]
-        points += jobs.shift[j]
-    x0, y0, x1, y1 = jobs.roi[j, 0], jobs.roi[j, 1], jobs.roi[j, 2], jobs.roi[j, 3]
-    K.render_u8(x0, y0, x1, y1, width, height, px_x, px_y, im.rot[i], im.origin[i], tip,
-                jobs.direction[j], points, sc.node_rad[i][:count], im.static_fib[i], im.beam[i],
-                im.opt[i], im.wall_intensity[i], im.grow[i], im.tex_re[i], im.tex_im[i],
-                im.tube_band[i], im.first_signal[i], im.field[i], im.bank[i], jobs.oy[j],
-                jobs.ox[j], jobs.nc[j], jobs.ns[j], im.fpn[i], im.lut[i], im.lut_base[i],
-                im.lut_shift[i], out[j, : y1 - y0, : x1 - x0])
-
-
-def _render_py(jobs, scenes, imagers, width, height, px_x, px_y, out):  # pragma: no cover
-    """Every job of ``jobs`` (see :func:`_render_one`)."""
-    for k in prange(jobs.env.shape[0]):
-        _render_one(np.int64(k), jobs, scenes, imagers, width, height, px_x, px_y, out)
+def _render_py(env, roi, moved, shift, slice_direction, oy, ox, nc, ns,
+               node_pos, node_rad, node_count, tip, direction,
+               rot, origin, static_fib, beam, opt, grow, lut, fpn, tube_band, lut_base,
+               lut_shift, wall_intensity, tex_re, tex_im, first_signal, field, bank,
+               width, height, px_x, px_y, out):  # pragma: no cover - numba
+    """Every job (the fields of :class:`Jobs`, :class:`Scenes` and :class:`Imagers`): region
+    ``roi[j]`` of env ``env[j]``'s B-scan into ``out[j]``, its scene moved by ``shift[j]`` when
+    ``moved[j]`` (:meth:`OCTImager.render` of ``state.moved(shift)``, bit for bit)."""
+    for k in prange(env.shape[0]):
+        j = np.int64(k)
+        i = env[j]
+        count = node_count[i]
+        points = node_pos[i][:count]
+        at = tip[i]
+        if moved[j]:
+            points = points + shift[j]
+            at = at + shift[j]
+        x0, y0, x1, y1 = roi[j, 0], roi[j, 1], roi[j, 2], roi[j, 3]
+        K.render_u8(x0, y0, x1, y1, width, height, px_x, px_y, rot[i], origin[i], at,
+                    slice_direction[j], points, node_rad[i][:count], static_fib[i], beam[i],
+                    opt[i], wall_intensity[i], grow[i], tex_re[i], tex_im[i], tube_band[i],
+                    first_signal[i], field[i], bank[i], oy[j], ox[j], nc[j], ns[j], fpn[i],
+                    lut[i], lut_base[i], lut_shift[i], out[j, : y1 - y0, : x1 - x0])
 
 
 # Each batched stage compiled twice: over the envs in parallel, and in one thread for a batch
@@ -365,7 +369,7 @@ class BatchSimulator:
         clock = self.tick("draws", clock)
         render = _render if len(jobs.env) >= PARALLEL_FROM else _render_serial
         (h, w), px, *_ = self._geometry
-        render(jobs, self._scenes, self._imagers, w, h, px[0], px[1], self._out)
+        render(*jobs, *self._scenes, *self._imagers, w, h, px[0], px[1], self._out)
         clock = self.tick("images", clock)
         measurements: list[Measurement | None] = [None] * self.num_envs
         n = self._slices
@@ -399,10 +403,10 @@ class BatchSimulator:
             jobs.roi[rows] = roi
             d = sim.state.fiber_direction
             if offsets is None:
-                jobs.direction[rows] = d
+                jobs.slice_direction[rows] = d
             else:  # a slice's scene is state.moved(shift), which renormalises the direction
                 jobs.moved[rows] = True
-                jobs.direction[rows] = d / float(np.linalg.norm(d))
+                jobs.slice_direction[rows] = d / float(np.linalg.norm(d))
                 jobs.shift[rows] = [-float(z) * sim.volume.normal for z in offsets]
             for j in range(g * n, (g + 1) * n):
                 jobs.oy[j], jobs.ox[j], jobs.nc[j], jobs.ns[j] = sim.imager.draw(rngs[i])
@@ -427,7 +431,7 @@ class BatchSimulator:
         active = np.ascontiguousarray(active, dtype=np.bool_)
         physics = _physics if n >= PARALLEL_FROM else _physics_serial
         clock = time.perf_counter()
-        physics(active, targets, noise, self._stages, self._robots, self._scenes, solves)
+        physics(active, targets, noise, *self._stages, *self._robots, *self._scenes, *solves)
         ok = active & (solves.status == OK)
         errors: list[KinematicsError | None] = [None] * n
         for i in stepped[~ok[stepped]]:

@@ -145,3 +145,18 @@ def test_bad_input_names_the_value() -> None:
         vec.step(np.array([[0.0, np.nan], [0.0, 0.0]], dtype=np.float32))
     with pytest.raises(ValueError, match="2 seeds"):
         vec.reset(seed=[1, 2, 3])
+
+
+def test_the_batch_kernels_take_their_packs_field_by_field() -> None:
+    """The kernels' parameters are the packs' fields in order (the callers splat the packs)."""
+    import inspect
+
+    from ctr_oct_env import batch as B
+
+    def params(f) -> tuple[str, ...]:
+        return tuple(inspect.signature(f).parameters)
+
+    physics = (*B.Stages._fields, *B.Robots._fields, *B.Scenes._fields, *B.Solves._fields)
+    assert params(B._physics_py) == ("active", "targets", "noise", *physics)
+    render = (*B.Jobs._fields, *B.Scenes._fields, *B.Imagers._fields)
+    assert params(B._render_py) == (*render, "width", "height", "px_x", "px_y", "out")
