@@ -80,6 +80,16 @@ class PolicySpec:
     stats: Path | None = None  # its VecNormalize statistics (None: trained without)
 
 
+def observes_tolerance(spec: PolicySpec) -> bool:
+    """Whether the agent ``spec`` was trained on a tolerance-conditioned task (its training
+    env's ``task.observe_tolerance``): its observation ends with the episode's ξ, so the env it
+    is evaluated on must observe ξ too."""
+    env_kwargs = (spec.meta or {}).get("env_kwargs") or {}
+    config = env_kwargs.get("config")
+    task = config.get("task") if isinstance(config, dict) else None
+    return bool(isinstance(task, dict) and task.get("observe_tolerance"))
+
+
 class _ZooLoader(yaml.SafeLoader):
     """Safe YAML loader that also reads the OrderedDicts rl-zoo3 dumps (as plain dicts)."""
 

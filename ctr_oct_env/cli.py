@@ -112,7 +112,7 @@ def _render(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.volume:
-        from ctr_oct_env.baselines.showcase3d import write_volume_figure
+        from ctr_oct_env.baselines.showcase import write_volume_figure
 
         png = write_volume_figure(Path(args.publish or out) / "volume3d.png")
         print(f"wrote {png} (the 3-D task: C-scan slices and the servo's tip path)")

@@ -85,13 +85,28 @@ class TaskRules(StrictModel):
         True, description="the true tip leaving the field (or the volume) ends the episode as "
         "a failure (-v0); False: only what a bench can see ends it (-v1)",
     )
+    tolerance_range_um: tuple[float, float] | None = Field(
+        None, description="each episode's ξ drawn log-uniformly from [low, high] µm at reset "
+        "(training one agent for every tolerance); None: tolerance_um in every episode",
+    )
+    observe_tolerance: bool = Field(
+        False, description="the Coords observation ends with the episode's ξ, log-scaled "
+        "(log10(ξ / 10 µm), 1-100 µm onto [-1, 1]): one agent, ξ chosen at gym.make",
+    )
 
     @model_validator(mode="after")
     def _tolerance_below_distance(self) -> TaskRules:
-        if self.min_target_distance_um and self.min_target_distance_um <= self.tolerance_um:
+        widest = self.tolerance_um
+        if self.tolerance_range_um is not None:
+            lo, hi = self.tolerance_range_um
+            if not 0 < lo < hi:
+                raise ValueError(f"tolerance_range_um {[lo, hi]}: give [low, high] µm with "
+                                 "0 < low < high")  # fmt: skip
+            widest = max(hi, widest)
+        if self.min_target_distance_um and self.min_target_distance_um <= widest:
             raise ValueError(
                 f"min_target_distance_um ({self.min_target_distance_um}) must exceed "
-                f"tolerance_um ({self.tolerance_um}) or be 0"
+                f"tolerance_um ({widest}, the widest ξ) or be 0"
             )
         return self
 
@@ -190,6 +205,15 @@ class PositioningTask:
         self.scale_um = np.append(self.pixel_size_um, 1e6) if self.volume else self.pixel_size_um
         self._axes = len(self.scale_um)
         self._mask = config.axis_mask
+        self.tolerance_um = config.tolerance_um  # the episode's ξ, µm (see draw_tolerance)
+
+    def draw_tolerance(self, rng: np.random.Generator) -> float:
+        """The episode's ξ (µm): log-uniform over ``tolerance_range_um`` (one draw from
+        ``rng``), else ``tolerance_um`` (no draw)."""
+        span = self.config.tolerance_range_um
+        if span is not None:
+            self.tolerance_um = float(np.exp(rng.uniform(np.log(span[0]), np.log(span[1]))))
+        return self.tolerance_um
 
     @property
     def rules(self) -> PositioningTask:
@@ -243,7 +267,7 @@ class PositioningTask:
         """
         if lost:
             return LOST
-        return REACHED if tracked_error_um <= self.config.tolerance_um else None
+        return REACHED if tracked_error_um <= self.tolerance_um else None
 
     def reward(
         self, tracked_error_um: np.ndarray | float, failed: np.ndarray | bool = False
@@ -253,10 +277,10 @@ class PositioningTask:
         if isinstance(tracked_error_um, float) and isinstance(failed, bool):  # one step, fast
             if failed:
                 return -cfg.failure_penalty
-            bonus = cfg.success_bonus if tracked_error_um <= cfg.tolerance_um else 0.0
+            bonus = cfg.success_bonus if tracked_error_um <= self.tolerance_um else 0.0
             return -cfg.error_weight_per_um * tracked_error_um + bonus
         e = np.asarray(tracked_error_um, dtype=np.float64)
-        dense = -cfg.error_weight_per_um * e + cfg.success_bonus * (e <= cfg.tolerance_um)
+        dense = -cfg.error_weight_per_um * e + cfg.success_bonus * (e <= self.tolerance_um)
         r = np.where(np.asarray(failed, dtype=bool), -cfg.failure_penalty, dense)
         return r if r.ndim else float(r)
 
@@ -265,7 +289,7 @@ class PositioningTask:
 
     def is_success(self, reason: str | None, errors: Errors) -> bool:
         """Ended "reached" on the tracked error *and* the true error within ξ."""
-        return reason == REACHED and errors.true_norm_um <= self.config.tolerance_um
+        return reason == REACHED and errors.true_norm_um <= self.tolerance_um
 
     # -- starts and targets --
     def input_ranges(self, sim: Simulator, joints: JointSet) -> np.ndarray:

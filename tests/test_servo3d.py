@@ -62,7 +62,7 @@ def test_broyden_is_refused_in_3d() -> None:
 
 
 def test_the_volume_figure_shows_a_servo_episode_to_its_end(tmp_path) -> None:
-    from ctr_oct_env.baselines.showcase3d import servo_path_3d, write_volume_figure
+    from ctr_oct_env.baselines.showcase import servo_path_3d, write_volume_figure
 
     episode = servo_path_3d()
     assert episode["reason"] == "reached" and episode["path_um"].shape[1] == 3

@@ -1,11 +1,13 @@
 # ctr-oct benchmark --spec precision_5um: the precision spec (precision.yaml) at ξ = 5 µm, half the
 # paper's precision along X, still above the floor the stages and the tracker leave
-# (docs/stages.md). The spec's tolerance_um replaces the training configs' ξ.
+# (docs/stages.md). The spec's tolerance_um replaces the training configs' ξ (the tolerance-
+# conditioned PPO draws its ξ per episode over 5-60 µm all the same: it is told ξ = 5 µm here).
 name: precision_5um
-description: PPO and the residual PPO on the tuned servo at ξ = 5 µm, 5 seeds each, task xy
+description: PPO, the residual PPO on the tuned servo and the tolerance-conditioned PPO at ξ = 5 µm, 5 seeds each, task xy
 agents:
   - {name: ppo, algo: ppo, env: CTROCT-Coords-v1}
   - {name: residual, algo: ppo, env: CTROCT-Coords-v1, config: agents/residual_ppo_coords.yaml}
+  - {name: tolerance, algo: ppo, env: CTROCT-Coords-v1, config: agents/ppo_coords_tolerance.yaml}
 seeds: [0, 1, 2, 3, 4]
 tasks: [xy]
 episodes: 100

@@ -18,8 +18,9 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from ctr_oct_env import evaluation
 from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
-from ctr_oct_env.bench.episodes3d import run_episode
+from ctr_oct_env.evaluation import EpisodeRecord
 from ctr_oct_env.seeds import HELD_OUT_SEED
 from ctr_oct_env.stats import estimate
 
@@ -27,29 +28,25 @@ ROWS = ((0.1, 30.0), (0.3, 30.0), (0.6, 30.0), (0.3, 100.0), (0.3, 10.0))
 
 
 def run_row(gain: float, tolerance_um: float, episodes: int, seed0: int = HELD_OUT_SEED
-            ) -> list[dict]:
-    """Episodes of the servo at (λ, ξ); one info dict (last step, ``steps`` added) each."""
+            ) -> list[EpisodeRecord | None]:
+    """Episodes of the servo at (λ, ξ) through the harness's episode loop; one record each
+    (None: the episode raised, counted as a failure)."""
     env = gym.make("CTROCT3D-Coords-v1", config={"task": {"tolerance_um": tolerance_um}})
-    out = []
-    for i in range(episodes):
-        servo = VisualServo3DPolicy.from_env(env, gain=gain, tolerance_um=tolerance_um)
-
-        def act(obs: np.ndarray, first: bool, servo=servo) -> np.ndarray:
-            return servo.predict(obs, episode_start=np.array([first]))[0]
-
-        out.append(run_episode(env, seed0 + i, act))
-    return out
+    servo = VisualServo3DPolicy.from_env(env, gain=gain, tolerance_um=tolerance_um)
+    seeds = range(seed0, seed0 + episodes)
+    return [o.record for o in evaluation.run_seeds(env, servo, seeds, f"servo3d λ {gain:g}")]
 
 
-def _summary(infos: list[dict]) -> dict[str, object]:
-    ok = [i for i in infos if i["is_success"]]
+def _summary(records: list[EpisodeRecord | None]) -> dict[str, object]:
+    ok = [r for r in records if r is not None and r.success]
     return {
-        "success": estimate([float(i["is_success"]) * 100 for i in infos], np.mean),
-        "iterations": estimate([i["steps"] for i in ok], np.median),
-        "bench_s": estimate([i["episode_bench_s"] for i in ok], np.median),
-        "final_um": estimate([i["error_um"] for i in infos], np.median),
-        "failures": sum(bool(i["failure"]) for i in infos),
-        "n": len(infos),
+        "success": estimate([100.0 * (r is not None and r.success) for r in records], np.mean),
+        "iterations": estimate([r.steps for r in ok], np.median),
+        "bench_s": estimate([r.bench_s for r in ok], np.median),
+        "final_um": estimate([np.nan if r is None else r.final_error_um for r in records],
+                             np.median),
+        "failures": sum(r is None or r.failure for r in records),
+        "n": len(records),
     }
 
 

@@ -231,6 +231,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
     needs_full_frame: ClassVar[bool] = False  # the Image env observes the whole B-scan
+    tolerance_task: ClassVar[bool] = False  # the id can draw and observe ξ per episode
     config_class: ClassVar[type[Any]] = EnvConfig
 
     def __init__(self, config: ConfigLike = None, task: str | None = None,
@@ -245,6 +246,13 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         self.sim = Simulator(cfg.sim)
         self.volume = cfg.sim.volume is not None
         self.task = PositioningTask(cfg.task, cfg.sim.imaging)
+        tolerance = cfg.task.tolerance_range_um is not None or cfg.task.observe_tolerance
+        if tolerance and not self.tolerance_task:
+            raise ValueError(
+                f"task.tolerance_range_um={cfg.task.tolerance_range_um} / observe_tolerance="
+                f"{cfg.task.observe_tolerance}: a tolerance-conditioned task is the plane's Coords "
+                "ids' (CTROCT-Coords-v*); leave them unset here"
+            )
         self.height_px, self.width_px = cfg.sim.imaging.shape
         self.pixel_size_um = cfg.sim.imaging.pixel_size_um
         self.joints = self._scaled_joints()
@@ -287,6 +295,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
                                                full_frame=self.needs_full_frame))
         # -v1 charges the start's acquisitions (the search C-scan in a volume) to the episode
         self.bench_s = m.bench_s if self.version >= 1 else 0.0
+        self.task.draw_tolerance(self.np_random)  # last: the episode's other draws unchanged
         errors = self.task.errors(m, self.target)
         obs = self._observe(m, errors)
         self._remember(m, errors, obs)

@@ -19,6 +19,11 @@ def normalized_px(task: PositioningTask, xy_px: np.ndarray) -> np.ndarray:
     return 2.0 * np.asarray(xy_px, dtype=np.float64) / (task.width_px, task.height_px) - 1.0
 
 
+def tolerance_feature(tolerance_um: float) -> float:
+    """The observed ξ: log10(ξ / 10 µm), 1-100 µm onto [-1, 1] (clipped there)."""
+    return min(max(float(np.log10(tolerance_um / 10.0)), -1.0), 1.0)
+
+
 def coords_observation(
     task: PositioningTask,
     tracked_px: np.ndarray,
@@ -26,11 +31,22 @@ def coords_observation(
     tracked_error_um: np.ndarray,
     score: np.ndarray | float,
 ) -> np.ndarray:
-    """The ``CTROCT-Coords-v1`` observation from tracker outputs (batched over leading axes).
+    """The ``CTROCT-Coords-v1`` observation from tracker outputs (batched over leading axes);
+    with ``task.config.observe_tolerance`` one more entry, :func:`tolerance_feature` of the
+    episode's ξ.
 
     ``tracked_error_um`` is ``task.error_um(tracked_px, target_px)``; a bench controller builds
     the same observation from the same tracker outputs.
     """
+    obs = _coords(task, tracked_px, target_px, tracked_error_um, score)
+    if not task.config.observe_tolerance:
+        return obs
+    xi = np.full((*obs.shape[:-1], 1), tolerance_feature(task.tolerance_um), dtype=np.float32)
+    return np.concatenate([obs, xi], axis=-1)
+
+
+def _coords(task: PositioningTask, tracked_px: np.ndarray, target_px: np.ndarray,
+            tracked_error_um: np.ndarray, score: np.ndarray | float) -> np.ndarray:
     err = np.asarray(tracked_error_um, dtype=np.float64)
     if err.ndim == 1:  # one env: skip the broadcasting below
         out = np.empty((1, OBS_LOW.shape[0]), dtype=np.float32)
@@ -101,6 +117,11 @@ class CoordsEnv(CTROCTEnv):
     | 4-5 | error tip - target (x, y), normalized (0 on the untested axis of 1-D tasks) | [-2, 2] |
     | 6-7 | fine error tanh(e_µm / 200 µm) per axis | [-1, 1] |
     | 8 | NCC peak score of the last tracking update | [-1, 1] |
+    | 9 | only with ``task.observe_tolerance``: the episode's ξ, log10(ξ / 10 µm) | [-1, 1] |
+
+    ``task.tolerance_range_um = [low, high]`` draws each episode's ξ log-uniformly from that
+    range at reset (training one agent for every tolerance, with ``observe_tolerance``); at
+    ``gym.make`` a user then picks ξ by ``task.tolerance_um`` without retraining.
 
     ## Rewards
     ``-0.001 · e`` per step with e the tracked error in µm (norm over the tested axes), plus
@@ -139,8 +160,13 @@ class CoordsEnv(CTROCTEnv):
     ``config.task.task``; ``render_mode="rgb_array"`` draws the target, tracked tip and trail.
     """
 
+    tolerance_task = True
+
     def _make_observation_space(self) -> gym.spaces.Box:
-        return gym.spaces.Box(OBS_LOW, -OBS_LOW, dtype=np.float32)
+        low = OBS_LOW
+        if self.config.task.observe_tolerance:
+            low = np.append(OBS_LOW, np.float32(-1.0))
+        return gym.spaces.Box(low, -low, dtype=np.float32)
 
     def _observe(self, m: Measurement, errors: Errors) -> np.ndarray:
         return coords_observation(
