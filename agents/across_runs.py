@@ -22,7 +22,8 @@ of each run are in its ``heldout/`` report.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,19 @@ def _rliable() -> tuple[Any, Any]:
         hint = install_hint()
         raise ValueError(f"the benchmark aggregates need rliable: {hint} ({err})") from None
     return library, metrics
+
+
+@contextlib.contextmanager
+def _seeded(seed: int = 0) -> Iterator[None]:
+    """NumPy's global generator seeded for one rliable call, then given back: rliable's
+    ``StratifiedBootstrap`` draws its resamples with ``np.random.choice``, not from the
+    ``random_state`` it is passed, so without this its intervals move between calls."""
+    state = np.random.get_state()  # noqa: NPY002 (the legacy generator is what rliable reads)
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        yield
+    finally:
+        np.random.set_state(state)  # noqa: NPY002
 
 
 def _matrix(records: Sequence[dict[str, Any]], cond: str, key: str, tasks: Sequence[str]):
@@ -104,9 +118,10 @@ def aggregate(records: Sequence[dict], servos: Sequence[dict], spec: Any) -> dic
         for key, *_ in SCORES:
             mats = {p: _matrix(rs, cond, key, spec.tasks) for p, rs in policies.items()}
             mats = {p: m for p, m in mats.items() if m.size}
-            pt, ci = library.get_interval_estimates(
-                mats, iqm_median, reps=REPS, random_state=np.random.RandomState(SEED)
-            )
+            with _seeded(SEED):
+                pt, ci = library.get_interval_estimates(
+                    mats, iqm_median, reps=REPS, random_state=np.random.RandomState(SEED)
+                )
             scores[key], points[key], intervals[key] = mats, pt, ci
         errs = {p: _errors(rs, cond, spec.tasks) for p, rs in policies.items()}
         errs = {p: e for p, e in errs.items() if e.size}
@@ -114,9 +129,10 @@ def aggregate(records: Sequence[dict], servos: Sequence[dict], spec: Any) -> dic
         def profile(x: np.ndarray) -> np.ndarray:
             return np.array([np.mean(x > -tau) for tau in TAUS_UM])
 
-        prof, prof_ci = library.get_interval_estimates(
-            errs, profile, reps=REPS, random_state=np.random.RandomState(SEED)
-        )
+        with _seeded(SEED):
+            prof, prof_ci = library.get_interval_estimates(
+                errs, profile, reps=REPS, random_state=np.random.RandomState(SEED)
+            )
         improvement: dict[str, dict[str, Any]] = {}
         for key, _, _, higher, _ in SCORES:
             sign = 1.0 if higher else -1.0
@@ -127,10 +143,11 @@ def aggregate(records: Sequence[dict], servos: Sequence[dict], spec: Any) -> dic
                 if a in scores[key] and s in scores[key]
             }
             if pairs:
-                pi, pci = library.get_interval_estimates(
-                    pairs, metrics.probability_of_improvement, reps=REPS,
-                    random_state=np.random.RandomState(SEED),
-                )  # fmt: skip
+                with _seeded(SEED):
+                    pi, pci = library.get_interval_estimates(
+                        pairs, metrics.probability_of_improvement, reps=REPS,
+                        random_state=np.random.RandomState(SEED),
+                    )  # fmt: skip
                 improvement[key] = {"point": pi, "interval": pci}
         runs = {p: int(next(iter(scores.values()))[p].shape[0]) for p in scores["success_rate"]}
         out["conditions"][cond] = {
@@ -316,6 +333,8 @@ def protocol(outcome: Any) -> str:
         f"Each run's best model on {spec.episodes} held-out episodes per condition (seeds "
         f"{HELD_OUT_SEED}–{HELD_OUT_SEED + spec.episodes - 1}"
         + (f", ξ = {spec.tolerance_um:g} µm, the ξ the agents trained at"
+           + "".join(f"; {a} trained over a range of ξ and is told this one"
+                     for a in _tolerance_agents(spec))
            if spec.tolerance_um is not None else "")
         + f"); servos {', '.join(spec.servos)} on the same "
         f"episodes. Wall-clock {outcome.wall_clock_s:.0f} s for the runs this call made "
@@ -327,6 +346,19 @@ def protocol(outcome: Any) -> str:
         "A servo is one deterministic run.\n"
     )
     return text
+
+
+def _tolerance_agents(spec: Any) -> list[str]:
+    """The agents of ``spec`` whose training draws ξ per episode (``task.tolerance_range_um``)."""
+    from ctr_oct_env.agents.config import load_config
+
+    out = []
+    for a in spec.agents:
+        config = load_config(a.algo, a.env, a.config).env_kwargs.get("config")
+        task = config.get("task") if isinstance(config, dict) else None
+        if isinstance(task, dict) and task.get("tolerance_range_um") is not None:
+            out.append(a.name)
+    return out
 
 
 def jsonable(agg: dict[str, Any]) -> dict[str, Any]:

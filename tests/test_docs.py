@@ -94,6 +94,9 @@ def _inputs() -> dict[str, bool]:
         # the paper's precision along X (Table II), the ξ of the precision benchmark spec
         "10 µm": load_spec("precision").tolerance_um == 10,
         "5 µm": load_spec("precision_5um").tolerance_um == 5,  # the issue's tighter ξ
+        # the tolerance-conditioned agent's training range and the tolerance bench's span
+        "5-60 µm": _tolerance_span() == (5.0, 60.0),
+        "60 µm": _tolerance_span()[1] == 60.0,
         "0.05 rad": cfg.joints.step[0] == 0.05,  # action scaling
         "100 µm": cfg.joints.step[1] == 100e-6,
         "500 ×": sim.imaging.width_px == 500,  # the paper's B-scan size and field
@@ -109,6 +112,19 @@ def _inputs() -> dict[str, bool]:
         "95 %": stats.CONFIDENCE == 0.95,  # the intervals' confidence level
         "64 ×": cfg.crop_size_px == 64,  # the Image env's views
     }
+
+
+def _tolerance_span() -> tuple[float, float]:
+    """The ξ range of configs/agents/ppo_coords_tolerance.yaml, if ctr-oct bench tolerance spans
+    the same (else a mismatch the inputs' check reports)."""
+    from ctr_oct_env.agents.config import load_config
+    from ctr_oct_env.bench.tolerance import TOLERANCES_UM
+
+    config = ROOT / "configs" / "agents" / "ppo_coords_tolerance.yaml"
+    low, high = load_config("ppo", "CTROCT-Coords-v1", config).env_kwargs["config"]["task"][
+        "tolerance_range_um"]
+    span = (float(low), float(high))
+    return span if (min(TOLERANCES_UM), max(TOLERANCES_UM)) == span else (0.0, 0.0)
 
 
 def _prose(text: str) -> str:

@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -301,12 +302,17 @@ def test_spec_errors_name_the_bad_value(tmp_path) -> None:
 
 def test_the_precision_spec_trains_and_evaluates_everyone_at_its_tolerance(tmp_path) -> None:
     spec = benchmark.load_spec("precision")
-    assert spec.tolerance_um == 10 and [a.name for a in spec.agents] == ["ppo", "residual"]
+    agents = [a.name for a in spec.agents]
+    assert spec.tolerance_um == 10 and agents == ["ppo", "residual", "tolerance"]
     runs = benchmark.runs(spec)
-    assert len(runs) == 10 and {r.tolerance_um for r in runs} == {10}
+    assert len(runs) == 15 and {r.tolerance_um for r in runs} == {10}
     for r in runs:  # every agent trains at the spec's ξ, the residual on the tuned servo
-        assert r.config["env_kwargs"]["config"]["task"]["tolerance_um"] == 10
+        task = r.config["env_kwargs"]["config"]["task"]
+        assert task["tolerance_um"] == 10
         assert (r.config["residual"] is not None) == (r.agent == "residual")
+        # the tolerance-conditioned agent draws ξ per episode and is told it
+        assert (task.get("tolerance_range_um") == [5, 60]) == (r.agent == "tolerance")
+        assert task.get("observe_tolerance", False) == (r.agent == "tolerance")
     # a run of a spec without tolerance_um keeps the fingerprint it had before the field existed
     plain = benchmark.runs(benchmark.load_spec("default"))[0]
     assert plain.tolerance_um is None and "residual" in plain.config
@@ -354,3 +360,13 @@ def test_rliable_aggregates_over_runs(tmp_path) -> None:
     text = across_runs.table(agg, "nominal") + across_runs.improvement_table(agg)
     assert "| ppo | 4 |" in text and "ppo vs servo" in text
     assert across_runs.plots(agg, tmp_path) == ["interval_estimates.png", "performance_profile.png"]
+    # the same records aggregate to the same intervals on every call (rliable's resamples come
+    # from NumPy's global generator, which the aggregate seeds and gives back)
+    varied = [_record("ppo", s, 0.5 + 0.04 * s, 5.0 + s**1.5, 9 + s) for s in range(12)]
+    first = across_runs.aggregate(varied, servos, spec)["conditions"]["nominal"]
+    np.random.seed(123)  # noqa: NPY002 (another global state than the first call's)
+    state = np.random.get_state()  # noqa: NPY002
+    again = across_runs.aggregate(varied, servos, spec)["conditions"]["nominal"]
+    for key, interval in first["intervals"].items():
+        np.testing.assert_array_equal(again["intervals"][key]["ppo"], interval["ppo"])
+    np.testing.assert_array_equal(np.random.get_state()[1], state[1])  # noqa: NPY002

@@ -74,3 +74,33 @@ def test_a_tolerance_agent_is_evaluated_on_the_env_that_observes_its_tolerance(t
     _, result = evaluate([str(out), "servo"], episodes=2, out=tmp_path / "eval", plots=False,
                          progress=False, tolerance_um=8, conditions=("nominal",))
     assert set(result["summary"]["nominal"]) == {spec.name, "servo"}
+
+
+def test_the_tolerance_bench_needs_the_precision_runs(tmp_path) -> None:
+    from ctr_oct_env.bench import tolerance
+
+    with pytest.raises(FileNotFoundError, match="ctr-oct benchmark --spec precision"):
+        tolerance.measure(quick=True, runs=tmp_path)
+
+
+@pytest.mark.slow
+def test_the_tolerance_bench_runs_every_policy_at_every_tolerance(tmp_path) -> None:
+    import json
+
+    from ctr_oct_env.agents.config import load_config
+    from ctr_oct_env.agents.train import train
+    from ctr_oct_env.bench import tolerance
+
+    cfg = load_config("ppo", ENV, CONFIG, n_timesteps=128, n_envs=2)
+    cfg.eval_freq, cfg.eval_episodes, cfg.checkpoint_freq, cfg.vec_env = 128, 1, 128, "dummy"
+    cfg.hyperparameters.update(n_steps=64, batch_size=64)
+    run = tmp_path / "runs" / "tolerance_coords_xy_s0"
+    train(cfg, run, progress_bar=False)
+    record = {"agent": "tolerance", "task": "xy", "status": "done", "model": "model.zip"}
+    (run / "run.json").write_text(json.dumps(record))
+    fig = tolerance.measure(quick=True, runs=tmp_path)
+    assert set(fig["policies"]) == {"servo", "servo-tuned", "tolerance"}
+    for by_xi in fig["policies"].values():
+        assert list(by_xi) == [f"{x:g}" for x in fig["tolerances_um"]]
+        assert all(0.0 <= r[0] <= 1.0 for runs in by_xi.values() for r in runs)
+    assert "| tolerance | 1 |" in tolerance.describe(fig)

@@ -25,7 +25,8 @@ from types import ModuleType
 from ctr_oct_env import publish as _publish
 
 BENCHES = ("kinematics", "imaging", "realism", "tracking", "lost", "env", "bridge", "stages",
-           "jointsets", "tracking3d", "env3d", "servo3d", "eval3d", "calibration", "layout")
+           "jointsets", "tracking3d", "env3d", "servo3d", "eval3d", "calibration", "layout",
+           "tolerance")
 
 
 def load(name: str) -> ModuleType:
