@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED
+from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED, observes_tolerance, resolve_policy
 
 CARD = "README.md"
 ALGO_NAMES = {"ppo": "PPO", "sac": "SAC", "td3": "TD3", "sac-her": "SAC + HER"}
@@ -141,12 +141,14 @@ def _claims(name: str, claimed: dict[str, Any] | None) -> str:
     return text
 
 
-def _load(name: str, folder: str, env_id: str) -> str:
+def _load(name: str, folder: str, env_id: str, told: bool = False) -> str:
     evaluate = (
         f"ctr-oct evaluate --env CTROCT3D-Coords-v1 --policies {name}"
         if env_id.startswith("CTROCT3D-")
         else f"ctr-oct evaluate --policies {name}"
     )
+    make = ('gym.make(spec.env_id, config={"task": {"observe_tolerance": True, '
+            '"tolerance_um": 10.0}})  # ξ: your pick' if told else "gym.make(spec.env_id)")
     return f"""```bash
 {evaluate}
 ```
@@ -160,7 +162,7 @@ import ctr_oct_env  # registers the env ids
 from ctr_oct_env.agents.loading import MODELS_DIR, build_policy, resolve_policy
 
 spec = resolve_policy(str(MODELS_DIR / "{folder}"))
-env = gym.make(spec.env_id)
+env = {make}
 policy = build_policy(spec, env)
 obs, info = env.reset(seed=1_000_000)
 action, _ = policy.predict(obs, deterministic=True)
@@ -196,6 +198,11 @@ def card(folder: str | Path) -> str:
     if (path / "vecnormalize.pkl").is_file():
         files.insert(1, "`vecnormalize.pkl`: its VecNormalize statistics (loading applies them)")
     listing = "\n".join(f"- {f}" for f in files)
+    told = observes_tolerance(resolve_policy(str(path)))
+    told_text = ("\nIt was trained on the tolerance-conditioned task (`task.tolerance_range_um`, "
+                 "`task.observe_tolerance`): its observation ends with the episode's ξ, so it "
+                 "runs on an env made with `observe_tolerance` and the ξ of your choice."
+                 if told else "")
     return f"""# `{name}`: {ALGO_NAMES.get(algo, algo)} on `{env_id}`
 
 <!-- Written by `ctr-oct cards` (ctr_oct_env/agents/model_card.py) from meta.json: do not edit;
@@ -208,7 +215,7 @@ The model card of the shipped model `{name}`, folder `ctr_oct_env/models/{path.n
 ## What it observes
 
 `{env_id}`: it reads that id's observations and sends its actions. The env's docstring,
-`help({_env_class(env_id)})`, documents the spaces, the reward, the starts and the ends.
+`help({_env_class(env_id)})`, documents the spaces, the reward, the starts and the ends.{told_text}
 
 ## How it was trained
 
@@ -221,7 +228,7 @@ The run of `ctr-oct train`, as its `meta.json` records it (`config.yaml` holds i
 {_claims(name, meta.get("claimed"))}
 ## How to load it
 
-{_load(name, path.name, env_id)}
+{_load(name, path.name, env_id, told)}
 """
 
 

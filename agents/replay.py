@@ -93,10 +93,11 @@ def replay_check(env: gym.Env, policy: Any, check: dict[str, Any]) -> dict[str, 
 
 
 def model_env(folder: str | Path) -> tuple[gym.Env, Any]:
-    """(the default env of the id a model folder observes, at the latest version; the model as a
-    policy on it)."""
-    from ctr_oct_env.agents.loading import build_policy, resolve_policy
+    """(the default env of the id a model folder observes, at the latest version, observing ξ
+    if the model was trained to; the model as a policy on it)."""
+    from ctr_oct_env.agents.loading import build_policy, observes_tolerance, resolve_policy
 
     spec = resolve_policy(str(folder))
-    env = gym.make(latest(spec.env_id))
+    told = {"config": {"task": {"observe_tolerance": True}}} if observes_tolerance(spec) else {}
+    env = gym.make(latest(spec.env_id), **told)
     return env, build_policy(spec, env)
