@@ -29,7 +29,7 @@ from ctr_oct_env.agents.loading import (
     PolicySpec,
     build_policy,
     model_note,
-    observes_tolerance,
+    observed_config,
     resolve_policy,
 )
 from ctr_oct_env.envs import EnvConfig
@@ -123,8 +123,8 @@ def evaluate(
     replaces it.
 
     ``tolerance_um`` (µm) replaces the config's success radius ξ (``task.tolerance_um``); an
-    agent trained on a tolerance-conditioned task (:func:`observes_tolerance`) runs on the env
-    with ``task.observe_tolerance``, so it sees that ξ.
+    agent trained on a tolerance-conditioned task runs on the env that observes it
+    (:func:`observed_config`), so it sees that ξ.
     ``say`` (the command line: a line on stderr) gets the lines for the user before the
     episodes: that the kernels compile on a first run, which file a model folder stands for.
     The kernels are compiled (or loaded) on a throwaway env before the timed episodes, so their
@@ -152,9 +152,7 @@ def evaluate(
     for cond in conditions:  # build every policy up front: bad input fails before any episode
         cfg = env_config(config, cond)
         for spec in specs:
-            observed = cfg.replace(task=cfg.task.replace(observe_tolerance=True))
-            env = make_env(env_id or latest(spec.env_id),
-                           observed if observes_tolerance(spec) else cfg, task)
+            env = make_env(env_id or latest(spec.env_id), observed_config(spec, cfg), task)
             cells[(cond, spec.name)] = (env, build_policy(spec, env))
     batched = {  # the episodes run side by side on native vector envs, the numbers unchanged
         key: evaluation.batched_env(env.spec.id, len(seed_list), config=env.unwrapped.config)

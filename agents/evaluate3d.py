@@ -77,17 +77,16 @@ def env_id_of(name: str) -> str:
     return ENV_ID if name in SERVOS_3D else resolve_policy(str(_path(name))).env_id
 
 
-def make_policy(name: str, env: gym.Env) -> tuple[Any, bool]:
-    """(policy with an SB3 ``predict``, whether it is the servo) for ``name`` on ``env``."""
+def make_policy(name: str, env: gym.Env) -> Any:
+    """The policy (an SB3 ``predict``) ``name`` on ``env``: a 3-D servo or a model."""
     if name in SERVOS_3D:
-        return make_servo3d(name, env), True
-    return build_policy(resolve_policy(str(_path(name))), env), False
+        return make_servo3d(name, env)
+    return build_policy(resolve_policy(str(_path(name))), env)
 
 
 def run_policy(name: str, env: gym.Env, seeds: list[int]) -> list[dict[str, Any]]:
     """One record per seed: success, steps, bench time, final error, reason, failure."""
-    policy, _ = make_policy(name, env)
-    return run_episodes(policy, env, seeds, name)
+    return run_episodes(make_policy(name, env), env, seeds, name)
 
 
 def run_episodes(policy: Any, env: gym.Env, seeds: list[int], name: str = "policy"

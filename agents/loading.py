@@ -90,6 +90,15 @@ def observes_tolerance(spec: PolicySpec) -> bool:
     return bool(isinstance(task, dict) and task.get("observe_tolerance"))
 
 
+def observed_config(spec: PolicySpec, config: Any) -> Any:
+    """The env config ``config`` (an :class:`~ctr_oct_env.envs.EnvConfig`) as the policy
+    ``spec`` must observe it: ``task.observe_tolerance`` on for a tolerance-conditioned agent
+    (:func:`observes_tolerance`), unchanged for every other policy."""
+    if not observes_tolerance(spec):
+        return config
+    return config.replace(task=config.task.replace(observe_tolerance=True))
+
+
 class _ZooLoader(yaml.SafeLoader):
     """Safe YAML loader that also reads the OrderedDicts rl-zoo3 dumps (as plain dicts)."""
 

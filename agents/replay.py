@@ -95,9 +95,11 @@ def replay_check(env: gym.Env, policy: Any, check: dict[str, Any]) -> dict[str, 
 def model_env(folder: str | Path) -> tuple[gym.Env, Any]:
     """(the default env of the id a model folder observes, at the latest version, observing ξ
     if the model was trained to; the model as a policy on it)."""
-    from ctr_oct_env.agents.loading import build_policy, observes_tolerance, resolve_policy
+    from ctr_oct_env.agents.loading import build_policy, observed_config, resolve_policy
 
     spec = resolve_policy(str(folder))
-    told = {"config": {"task": {"observe_tolerance": True}}} if observes_tolerance(spec) else {}
-    env = gym.make(latest(spec.env_id), **told)
+    env = gym.make(latest(spec.env_id))
+    config = observed_config(spec, env.unwrapped.config)
+    if config is not env.unwrapped.config:  # a tolerance-conditioned agent: the env tells ξ
+        env = gym.make(latest(spec.env_id), config=config)
     return env, build_policy(spec, env)

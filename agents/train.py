@@ -472,7 +472,7 @@ def _distill(model: Any, cfg: TrainConfig) -> dict[str, Any]:
     opts = dict(cfg.distill or {})
     teacher_name = str(opts.pop("teacher"))
     env = gym.make(cfg.env_id, **cfg.env_kwargs)
-    teacher, _ = make_policy(teacher_name, gym.make(env_id_of(teacher_name)))
+    teacher = make_policy(teacher_name, gym.make(env_id_of(teacher_name)))
     return {"teacher": teacher_name, **distill(model, env, teacher, seed=cfg.seed, **opts)}
 
 

@@ -46,12 +46,12 @@ def _models(folder: Path) -> dict[str, list[Path]]:
 def _episodes(spec: Any, tolerance_um: float, seeds: list[int]) -> tuple[float, float]:
     """(success rate, median final error µm) of one policy at ξ on ``seeds``."""
     from ctr_oct_env import evaluation
-    from ctr_oct_env.agents.loading import build_policy, observes_tolerance
+    from ctr_oct_env.agents.loading import build_policy, observed_config
     from ctr_oct_env.envs import EnvConfig
 
     base = EnvConfig()
-    config = base.replace(task=base.task.replace(task="xy", tolerance_um=tolerance_um,
-                                                 observe_tolerance=observes_tolerance(spec)))
+    config = observed_config(spec, base.replace(task=base.task.replace(task="xy",
+                                                                       tolerance_um=tolerance_um)))
     policy = build_policy(spec, gym.make(ENV_ID, config=config))  # the harness's way
     venv = evaluation.batched_env(ENV_ID, len(seeds), config=config)
     try:
