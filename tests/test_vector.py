@@ -160,3 +160,31 @@ def test_the_batch_kernels_take_their_packs_field_by_field() -> None:
     assert params(B._physics_py) == ("active", "targets", "noise", *physics)
     render = (*B.Jobs._fields, *B.Scenes._fields, *B.Imagers._fields)
     assert params(B._render_py) == (*render, "width", "height", "px_x", "px_y", "out")
+
+
+class _Gymnasium(gym.vector.VectorEnv):
+    """Only for its ``_add_info`` (Gymnasium's env-by-env merge of infos)."""
+
+    def __init__(self, num_envs: int) -> None:
+        self.num_envs = num_envs
+
+
+def test_merged_infos_equal_gymnasiums_env_by_env_merge() -> None:
+    from ctr_oct_env.envs.vector_info import merge_infos
+
+    n, rng = 5, np.random.default_rng(3)
+    entries = [
+        (1, {"a": 1, "b": np.float32(2.5), "limited": np.bool_(True), "q": rng.normal(size=3)}),
+        (3, {"final_obs": rng.normal(size=2), "final_info": {"a": 2.0, "reason": "lost"}}),
+        (3, {"a": 3.7, "q": rng.normal(size=3), "reason": "reached", "pair": (1, 2)}),
+        (4, {"b": 1, "limited": False, "nested": {"x": True, "y": np.arange(2)}}),
+        (0, {"a": False, "nested": {"x": 0.2}, "pair": (3, 4)}),
+    ]
+    reference: dict = {}
+    for i, info in entries:
+        reference = _Gymnasium(n)._add_info(reference, info, i)
+    merged = merge_infos(entries, n)
+    assert_same(merged, reference)
+    assert list(merged) == list(reference)  # the same keys in the same order
+    assert merged["a"].dtype == np.int64 and merged["a"][3] == 3  # the first env's type decides
+    assert merged["pair"][0] == (3, 4)  # a sequence value stays one object

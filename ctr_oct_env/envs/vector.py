@@ -36,6 +36,7 @@ from ctr_oct_env.envs.coords3d import Coords3DEnv, Goal3DEnv
 from ctr_oct_env.envs.goal import GoalEnv
 from ctr_oct_env.envs.image import ImageEnv
 from ctr_oct_env.envs.image3d import Image3DEnv
+from ctr_oct_env.envs.vector_info import merge_infos
 from ctr_oct_env.registration import MAX_EPISODE_STEPS
 from ctr_oct_env.tasks import solver_failure
 
@@ -104,12 +105,12 @@ class CTROCTVectorEnv(VectorEnv):
         mask = np.asarray(options.pop("reset_mask", np.ones(self.num_envs, bool)), dtype=bool)
         if mask.shape != (self.num_envs,):
             raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
-        env_obs, infos = [None] * self.num_envs, {}
+        env_obs, entries = [None] * self.num_envs, []
         for i in np.flatnonzero(mask):
             env_obs[i], info = self._reset_one(i, seeds[i], options or None)
-            infos = self._add_info(infos, info, i)
+            entries.append((i, info))
         self._write_obs(env_obs, mask)
-        return self._obs_copy(), infos
+        return self._obs_copy(), merge_infos(entries, self.num_envs)
 
     def step(self, actions: np.ndarray) -> Step:
         return self.step_some(actions, np.ones(self.num_envs, dtype=np.bool_))
@@ -144,7 +145,7 @@ class CTROCTVectorEnv(VectorEnv):
         terms = np.zeros(self.num_envs, dtype=np.bool_)
         truncs = np.zeros(self.num_envs, dtype=np.bool_)
         env_obs: list[Any] = [None] * self.num_envs
-        infos: dict[str, Any] = {}
+        entries: list[tuple[int, dict[str, Any]]] = []  # the vector info's, in Gymnasium's order
         self.final = [None] * self.num_envs
         for i in np.flatnonzero(active):
             env = self.envs[i]
@@ -157,17 +158,16 @@ class CTROCTVectorEnv(VectorEnv):
             trunc = trunc or self._elapsed[i] >= self.max_episode_steps  # the ids' TimeLimit
             rewards[i], terms[i], truncs[i] = r, term, trunc
             if (term or trunc) and self.autoreset_mode == AutoresetMode.SAME_STEP:
-                if vector_info:
-                    infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
+                entries.append((i, {"final_obs": obs, "final_info": info}))
                 self.final[i] = (obs, info)
                 obs, info = self._reset_one(i, None, None)
             elif term or trunc:
                 self._needs_reset[i] = True
             env_obs[i] = obs
             self.last_infos[i] = info
-            if vector_info:
-                infos = self._add_info(infos, info, i)
+            entries.append((i, info))
         self._write_obs(env_obs, active)
+        infos = merge_infos(entries, self.num_envs) if vector_info else {}
         return self._obs_copy(), rewards, terms, truncs, infos
 
     def close_extras(self, **kwargs: Any) -> None:
