@@ -134,7 +134,7 @@ def load_spec(
     tasks: Sequence[str] | None = None,
 ) -> Spec:
     """A shipped spec by name or a YAML path, with command-line overrides (None: keep)."""
-    from ctr_oct_env.baselines.servos import SERVOS
+    from ctr_oct_env.baselines.servos import PLANE_SERVOS, SERVOS
 
     text, where = _spec_text(spec)
     data = yaml.safe_load(text) or {}
@@ -176,7 +176,7 @@ def load_spec(
         tolerance_um=data.get("tolerance_um"),
         description=str(data.get("description", "")),
     )
-    _check_spec(out, where, SERVOS)
+    _check_spec(out, where, {n: SERVOS[n] for n in PLANE_SERVOS})  # the specs' ids are planes
     return out
 
 

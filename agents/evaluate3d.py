@@ -34,7 +34,7 @@ from ctr_oct_env.agents.loading import (
     resolve_policy,
 )
 from ctr_oct_env.agents.replay import model_env, record_check
-from ctr_oct_env.baselines.servos import SERVOS_3D, make_servo3d
+from ctr_oct_env.baselines.servos import SERVOS, VOLUME_SERVOS, make_servo
 from ctr_oct_env.registration import family
 from ctr_oct_env.seeds import split_seeds
 from ctr_oct_env.stats import estimate
@@ -48,9 +48,9 @@ SHIPPED_3D: dict[str, str] = {n: d for n, d in SHIPPED.items()
 # bench time than λ 0.6), and λ 0.6, the fewest iterations and the highest success there. Those
 # rows were read on test seeds; the tuned 3-D servo (servo3d-tuned, ctr-oct sweep servo3d on
 # tuning seeds) is compared with servo3d on validation seeds instead (--split validation).
-SERVO_3D_GAINS: dict[str, float] = {n: o["gain"] for n, o in SERVOS_3D.items()
-                                    if n in ("servo3d", "servo3d-fast")}  # fmt: skip
-SERVOS_3D_NAMES: tuple[str, ...] = tuple(SERVOS_3D)  # servo3d, servo3d-fast, servo3d-tuned
+SERVO_3D_GAINS: dict[str, float] = {n: SERVOS[n]["gain"] for n in ("servo3d", "servo3d-fast")}
+# servo3d, servo3d-fast, servo3d-tuned: the volume's servos of the one registry
+SERVOS_3D_NAMES: tuple[str, ...] = tuple(n for n in SERVOS if n in VOLUME_SERVOS)
 CONDITIONS = ("nominal", "randomized")
 CHECK_EPISODES = 5
 
@@ -74,13 +74,13 @@ def _path(name: str) -> Path:
 
 def env_id_of(name: str) -> str:
     """The 3-D id whose observations the policy ``name`` reads."""
-    return ENV_ID if name in SERVOS_3D else resolve_policy(str(_path(name))).env_id
+    return ENV_ID if name in VOLUME_SERVOS else resolve_policy(str(_path(name))).env_id
 
 
 def make_policy(name: str, env: gym.Env) -> Any:
     """The policy (an SB3 ``predict``) ``name`` on ``env``: a 3-D servo or a model."""
-    if name in SERVOS_3D:
-        return make_servo3d(name, env)
+    if name in VOLUME_SERVOS:
+        return make_servo(name, env)
     return build_policy(resolve_policy(str(_path(name))), env)
 
 

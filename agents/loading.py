@@ -28,7 +28,7 @@ import yaml
 
 import ctr_oct_env
 from ctr_oct_env.agents.algos import ALGO_CLASSES, checkpoint_sibling
-from ctr_oct_env.baselines.servos import SERVOS, make_servo
+from ctr_oct_env.baselines.servos import SERVOS, make_servo, servo_env
 from ctr_oct_env.registration import family
 
 MODELS_DIR = Path(ctr_oct_env.__file__).resolve().parent / "models"
@@ -200,7 +200,7 @@ def _zip_info(zip_path: Path) -> tuple[str, str]:
 def resolve_policy(name: str) -> PolicySpec:
     """A servo variant, a shipped model name, or a path to a model folder / zip."""
     if name in SERVOS:
-        return PolicySpec(name, SERVO_ENV, "servo")
+        return PolicySpec(name, servo_env(name), "servo")
     if name in SHIPPED:
         path = MODELS_DIR / SHIPPED[name]
         if not (path / "model.zip").is_file():
@@ -256,8 +256,9 @@ def build_policy(spec: PolicySpec, env: gym.Env) -> Any:
     """The policy object for ``env`` (raises ValueError if it cannot read its observations)."""
     env_id = env.spec.id if env.spec is not None else "?"
     if spec.kind == "servo":
-        if family(env_id) != family(SERVO_ENV):  # any version of the Coords id
-            raise ValueError(f"policy {spec.name!r} needs {SERVO_ENV} observations, not {env_id}")
+        if family(env_id) != family(spec.env_id):  # any version of its Coords id
+            raise ValueError(f"policy {spec.name!r} needs {spec.env_id} observations, not "
+                             f"{env_id}")
         return make_servo(spec.name, env)
     import stable_baselines3 as sb3
     import torch

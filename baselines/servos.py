@@ -11,8 +11,9 @@ the paper's controller; the tolerance ξ and the protocol (task) always come fro
   (never the held-out ones) and frozen in the preset ``configs/servo_tuned.yaml``; its gain is
   part of it.
 
-The 3-D servos (:data:`SERVOS_3D`, :class:`~ctr_oct_env.baselines.servo3d.Servo3DConfig`
-overrides, run by ``ctr-oct evaluate --env CTROCT3D-Coords-v1``):
+The volume's servos (:data:`VOLUME_SERVOS`, :class:`~ctr_oct_env.baselines.servo3d.Servo3DConfig`
+overrides, run by ``ctr-oct evaluate --env CTROCT3D-Coords-v1``); :func:`make_servo` builds
+either kind for the env it is given and refuses a servo of the other kind:
 
 - ``servo3d`` (λ = 0.3) and ``servo3d-fast`` (λ = 0.6), gains read off the Table-II-style rows
   of ``ctr-oct bench servo3d``;
@@ -53,47 +54,61 @@ def servo_preset(relative: str, model: type[ServoConfig] = ServoConfig) -> dict[
 
 
 SERVOS: dict[str, dict[str, Any]] = {
+    # the plane's (CTROCT-Coords ids)
     "servo": {},  # the paper's: probing-move Jacobian, Δq = −λ Ĵ⁻¹ e
     "servo-broyden": {"broyden": True},
     "servo-adaptive": {"adaptive_gain": True},
     "servo-broyden-adaptive": {"broyden": True, "adaptive_gain": True},
     "servo-tuned": servo_preset(TUNED_PRESET),
-}
-# The paper's controller and its variants at a caller's gain (Table II's rows): not the tuned one
-GAIN_VARIANTS: tuple[str, ...] = tuple(n for n, o in SERVOS.items() if "gain" not in o)
-SERVOS_3D: dict[str, dict[str, Any]] = {
+    # the volume's (CTROCT3D-Coords ids)
     "servo3d": {"gain": 0.3},  # the paper-like row of ctr-oct bench servo3d
     "servo3d-fast": {"gain": 0.6},  # its fewest-iterations row
     "servo3d-tuned": servo_preset(TUNED_3D_PRESET, Servo3DConfig),
 }
+VOLUME_SERVOS: frozenset[str] = frozenset({"servo3d", "servo3d-fast", "servo3d-tuned"})
+PLANE_SERVOS: tuple[str, ...] = tuple(n for n in SERVOS if n not in VOLUME_SERVOS)
+# The paper's controller and its variants at a caller's gain (Table II's rows): not the tuned one
+GAIN_VARIANTS: tuple[str, ...] = tuple(n for n in PLANE_SERVOS if "gain" not in SERVOS[n])
+SERVOS_3D: dict[str, dict[str, Any]] = {n: SERVOS[n] for n in SERVOS if n in VOLUME_SERVOS}
+"""The volume's servos of :data:`SERVOS` (for one version: use ``SERVOS`` and
+:data:`VOLUME_SERVOS`)."""
+
+
+def servo_env(name: str) -> str:
+    """The id whose observations the servo ``name`` reads (the latest version)."""
+    return "CTROCT3D-Coords-v1" if name in VOLUME_SERVOS else "CTROCT-Coords-v1"
 
 
 def make_servo(
     name: str, env: Any, gain: float | None = None, tolerance_um: float | None = None
 ) -> VisualServoPolicy:
-    """The servo ``name`` for ``env``: its protocol and (unless given) its ξ come from the env.
+    """The servo ``name`` for ``env`` (a single env or a VecEnv of a plane's or a volume's
+    Coords id): its protocol and (unless given) its ξ come from the env.
 
-    ``gain`` overrides the variant's own λ (the tuned servo's) or the paper's λ = 0.1.
+    ``gain`` overrides the variant's own λ (the tuned servos' and the volume's) or the paper's
+    λ = 0.1. A plane's servo on a volume id, or the other way round, is refused.
     """
     if name not in SERVOS:
         raise ValueError(f"unknown servo {name!r}; choose from {list(SERVOS)}")
     config = env.unwrapped.config if hasattr(env, "unwrapped") else env.get_attr("config")[0]
+    volume = config.sim.volume is not None
+    if volume != (name in VOLUME_SERVOS):
+        fits = sorted(VOLUME_SERVOS) if volume else list(PLANE_SERVOS)
+        raise ValueError(f"servo {name!r} reads {servo_env(name)} observations, not a "
+                         f"{'volume' if volume else 'plane'} id's: choose from {fits}")
     task = config.task
     overrides = dict(SERVOS[name])
     own_gain = overrides.pop("gain", PAPER_GAIN)
-    return VisualServoPolicy.from_env(
-        env,
-        gain=own_gain if gain is None else gain,
-        tolerance_um=task.tolerance_um if tolerance_um is None else tolerance_um,
-        task=task.task,
-        **overrides,
-    )
+    xi = task.tolerance_um if tolerance_um is None else tolerance_um
+    gain = own_gain if gain is None else gain
+    if volume:  # the volume's task is always "xyz"
+        return VisualServo3DPolicy.from_env(env, gain=gain, tolerance_um=xi, **overrides)
+    return VisualServoPolicy.from_env(env, gain=gain, tolerance_um=xi, task=task.task,
+                                      **overrides)
 
 
 def make_servo3d(name: str, env: Any) -> VisualServo3DPolicy:
-    """The 3-D servo ``name`` (:data:`SERVOS_3D`) for a ``CTROCT3D-Coords-v1`` env (ξ: the
-    env's)."""
-    if name not in SERVOS_3D:
-        raise ValueError(f"unknown 3-D servo {name!r}; choose from {list(SERVOS_3D)}")
-    task = env.unwrapped.config.task
-    return VisualServo3DPolicy.from_env(env, tolerance_um=task.tolerance_um, **SERVOS_3D[name])
+    """:func:`make_servo` of a volume's servo (for one version: use ``make_servo``)."""
+    if name not in VOLUME_SERVOS:
+        raise ValueError(f"unknown 3-D servo {name!r}; choose from {sorted(VOLUME_SERVOS)}")
+    return make_servo(name, env)  # type: ignore[return-value]

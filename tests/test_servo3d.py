@@ -69,3 +69,22 @@ def test_the_volume_figure_shows_a_servo_episode_to_its_end(tmp_path) -> None:
     assert episode["stack"].ndim == 3 and len(episode["offsets_um"]) == episode["stack"].shape[0]
     png = write_volume_figure(tmp_path / "volume3d.png")
     assert png.is_file() and png.stat().st_size > 10_000
+
+
+def test_one_servo_registry_builds_each_kind_for_its_ids_and_refuses_the_other() -> None:
+    from ctr_oct_env.agents.loading import resolve_policy
+    from ctr_oct_env.baselines.servos import SERVOS, VOLUME_SERVOS, make_servo
+
+    plane, volume = gym.make("CTROCT-Coords-v1"), gym.make("CTROCT3D-Coords-v1")
+    tuned = make_servo("servo3d-tuned", volume)
+    assert isinstance(tuned, VisualServo3DPolicy)
+    assert tuned.config.gain == SERVOS["servo3d-tuned"]["gain"]
+    assert make_servo("servo3d", volume, gain=0.45).config.gain == 0.45
+    assert not isinstance(make_servo("servo-tuned", plane), VisualServo3DPolicy)
+    with pytest.raises(ValueError, match="'servo3d' reads CTROCT3D-Coords-v1 observations"):
+        make_servo("servo3d", plane)
+    with pytest.raises(ValueError, match="'servo-tuned' reads CTROCT-Coords-v1 observations"):
+        make_servo("servo-tuned", volume)
+    assert {n: resolve_policy(n).env_id for n in ("servo", "servo3d")} == {
+        "servo": "CTROCT-Coords-v1", "servo3d": "CTROCT3D-Coords-v1"}
+    assert VOLUME_SERVOS < set(SERVOS)

@@ -8,7 +8,7 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import ctr_oct_env  # noqa: F401
-from ctr_oct_env.baselines.servos import SERVOS, make_servo
+from ctr_oct_env.baselines.servos import PLANE_SERVOS, make_servo
 from ctr_oct_env.baselines.table2 import PAPER_ROWS, Row, make_env, records, run_row
 from ctr_oct_env.baselines.visual_servo import DeviceConstants, ServoConfig, VisualServoPolicy
 from ctr_oct_env.evaluation import run_episode
@@ -47,7 +47,7 @@ def test_iterations_fall_as_gain_grows(slow_row: Row, fast_row: Row) -> None:
 
 def test_improved_variants_run_and_converge() -> None:
     row = PAPER_ROWS[7]
-    for servo in [s for s in SERVOS if s != "servo"]:
+    for servo in [s for s in PLANE_SERVOS if s != "servo"]:
         recs = records(run_row(row, servo, SEEDS[:5]))
         assert len(recs) == 5 and np.mean([r.success for r in recs]) >= 0.8, servo
 
