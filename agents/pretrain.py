@@ -22,7 +22,7 @@ def collect(venv: Any, samples: int, seed: int) -> tuple[np.ndarray, np.ndarray]
     """``samples`` observations from random actions, with (tip, target, fine offset) labels."""
     rng = np.random.default_rng(seed)
     width, height = venv.get_attr("width_px")[0], venv.get_attr("height_px")[0]
-    crop = venv.get_attr("config")[0].crop_size_px
+    crop = venv.get_attr("config")[0].image_size_px
     size = np.array([width, height], dtype=np.float64)
     obs_list, labels = [], []
     obs = venv.reset()

@@ -1,4 +1,4 @@
-# The 3-D envs' defaults (CTROCT3D-Coords-v1, CTROCT3D-Goal-v1; ctr_oct_env.envs.base3d.Env3DConfig).
+# The 3-D envs' defaults (CTROCT3D-Coords-v1, CTROCT3D-Goal-v1; ctr_oct_env.envs.EnvConfig with a volume).
 joints: {inputs: [alpha1, rho2, rho3]}     # chosen by ctr-oct bench jointsets (docs/3d.md)
 sim:
   volume: {n_slices: 3, slice_spacing_m: 5.0e-5, a_scan_rate_hz: 76000.0, slice_overhead_s: 0.0}

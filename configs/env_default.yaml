@@ -22,7 +22,7 @@ sim:
 joints:
   inputs: [alpha3, rho23]     # the paper's actuated inputs: α3 and ρ2 = ρ3
   step: [0.05, 1.0e-4]        # Δα3 rad and Δρ m for |action| = 1
-crop_size_px: 64              # CTROCT-Image-v1 view size
+image_size_px: 64             # CTROCT-Image-v1 view size
 trail_length: 30
 randomization:
   enabled: false

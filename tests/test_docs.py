@@ -110,7 +110,7 @@ def _inputs() -> dict[str, bool]:
         "55 mm": sim.robot.stage_travel_m == 0.055,  # LIMES 90-55 travel
         "60 GPa": all(t.youngs_modulus_pa == 60e9 for t in tubes),  # NiTi, cited in the preset
         "95 %": stats.CONFIDENCE == 0.95,  # the intervals' confidence level
-        "64 ×": cfg.crop_size_px == 64,  # the Image env's views
+        "64 ×": cfg.image_size_px == 64,  # the Image env's views
     }
 
 

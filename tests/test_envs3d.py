@@ -164,10 +164,30 @@ def test_presets_equal_the_defaults_and_randomize_like_the_2d_preset() -> None:
     from ctr_oct_env.envs.base3d import Env3DConfig
     from ctr_oct_env.oct.volume import VolumeConfig
 
-    assert Env3DConfig.from_any("default") == Env3DConfig()
+    volume = EnvConfig.of_family(None, volume=True)
+    assert EnvConfig.of_family("default", volume=True) == volume
+    assert Env3DConfig.from_any("default") == Env3DConfig()  # the alias, for one version
+    assert Env3DConfig().model_dump() == volume.model_dump()
     assert VolumeConfig.from_any("cscan") == VolumeConfig()
-    assert Env3DConfig.from_any("randomized").randomization == EnvConfig.from_any(
+    assert EnvConfig.of_family("randomized", volume=True).randomization == EnvConfig.from_any(
         "randomized").randomization
+
+
+def test_one_config_for_both_families_refuses_a_mixed_one() -> None:
+    from ctr_oct_env.config import ConfigError
+    from ctr_oct_env.envs import EnvConfig
+    from ctr_oct_env.tasks import Task3DConfig, TaskConfig
+
+    plane, volume = EnvConfig(), EnvConfig.of_family({"task": {"tolerance_um": 10.0}}, True)
+    assert isinstance(plane.task, TaskConfig) and not plane.volume
+    assert isinstance(volume.task, Task3DConfig) and volume.task.tolerance_um == 10.0
+    assert volume.joints.step is None and volume.volume
+    with pytest.raises(ConfigError, match=r"task\.task='xy' is a plane's protocol"):
+        EnvConfig(sim={"volume": {}}, task={"task": "xy"})
+    with pytest.raises(ConfigError, match="needs a volume config, got a plane"):
+        gym.make("CTROCT3D-Coords-v1", config=plane)
+    with pytest.raises(ConfigError, match="needs a plane config, got a volume"):
+        gym.make("CTROCT-Coords-v1", config={"sim": {"volume": {}}})
 
 
 def test_bench_time_is_the_stage_move_then_the_c_scan() -> None:

@@ -87,4 +87,4 @@ def test_one_servo_registry_builds_each_kind_for_its_ids_and_refuses_the_other()
         make_servo("servo-tuned", volume)
     assert {n: resolve_policy(n).env_id for n in ("servo", "servo3d")} == {
         "servo": "CTROCT-Coords-v1", "servo3d": "CTROCT3D-Coords-v1"}
-    assert VOLUME_SERVOS < set(SERVOS)
+    assert set(SERVOS) > VOLUME_SERVOS

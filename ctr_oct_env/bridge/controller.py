@@ -299,7 +299,7 @@ class _Run:
             return coords_observation(task, m.tracked_px, self.target, err_um, m.score)
         if self.ctl.kind == "goal":
             return goal_observation(task, m.tracked_px, self.target, m.score)
-        return image_observation(m.image, self.target, self.ctl.config.crop_size_px)
+        return image_observation(m.image, self.target, self.ctl.config.image_size_px)
 
     def next_id(self) -> int:
         self.cmd_id += 1

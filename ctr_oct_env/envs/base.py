@@ -226,17 +226,17 @@ class MeasuredStep(abc.ABC):
 
 class CTROCTEnv(MeasuredStep, gym.Env):
     """Base class of every OCT-guided CTR positioning env, plane or volume (see the subclasses'
-    docstrings). ``config_class`` is the id's config: :class:`EnvConfig` (the plane) or
-    :class:`~ctr_oct_env.envs.base3d.Env3DConfig` (the volume, ``sim.volume`` set)."""
+    docstrings), on the one :class:`EnvConfig` of the id's family (``volume_family``: a volume's
+    acquisition, ``sim.volume`` set, else the plane's)."""
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
     needs_full_frame: ClassVar[bool] = False  # the Image env observes the whole B-scan
     tolerance_task: ClassVar[bool] = False  # the id can draw and observe ξ per episode
-    config_class: ClassVar[type[Any]] = EnvConfig
+    volume_family: ClassVar[bool] = False  # the id acquires C-scans (the CTROCT3D-* ids)
 
     def __init__(self, config: ConfigLike = None, task: str | None = None,
                  render_mode: str | None = None, version: int = 0) -> None:
-        cfg = self.config_class.from_any(config)
+        cfg = EnvConfig.of_family(config, volume=self.volume_family)
         if task is not None:
             cfg = cfg.replace(task=cfg.task.replace(task=task))
         self._check_render_mode(render_mode)

@@ -53,7 +53,7 @@ class ImageEnv(CTROCTEnv):
 
     ## Observation Space
     ``Box(0, 255, (3, S, S), uint8)``, channel-first (SB3's ``CnnPolicy`` works as is), S =
-    ``crop_size_px`` (64):
+    ``image_size_px`` (64):
 
     - channel 0: the whole B-scan, area-averaged to S × S (the tip is in view whenever it is in
       the field);
@@ -67,11 +67,11 @@ class ImageEnv(CTROCTEnv):
     needs_full_frame = True
 
     def _make_observation_space(self) -> gym.spaces.Box:
-        s = self.config.crop_size_px
+        s = self.config.image_size_px
         return gym.spaces.Box(0, 255, shape=(3, s, s), dtype=np.uint8)
 
     def _observe(self, m: Measurement, errors: Errors) -> np.ndarray:
-        key = (tuple(self.target_px), self.config.crop_size_px)
+        key = (tuple(self.target_px), self.config.image_size_px)
         if getattr(self, "_mark_key", None) != key:  # the same mark all episode: draw it once
             self._mark_key, self._mark = key, target_mark(self.target_px, m.image.shape, key[1])
         return image_observation(m.image, self.target_px, key[1], self._mark)
