@@ -1,9 +1,14 @@
-"""Table II of Baran et al. in simulation: ``ctr-oct servo --table2``.
+"""Table II of Baran et al. in simulation: ``ctr-oct servo --table2 [--env ID]``.
 
 Runs the paper's protocol (the servo along X, along Y and in 2-D with the paper's (λ, ξ)) over
 seeded episodes, starts and targets drawn as the environment does, for the paper's controller
 and its improved variants, and writes a Markdown table, CSVs and figures in the paper's style
 (error versus iteration, Fig. 8b / 9b; 2-D tip path over the B-scan, Fig. 10).
+
+On a volume id (``--env CTROCT3D-Coords-v1``) the same protocol runs the generalised servo
+(``servo3d``) over :data:`VOLUME_ROWS`: the volume's one protocol (``xyz``) at the paper's gain
+and larger ones, and at the paper's coarse tolerance and its best accuracy (no paper figures to
+compare with; ``ctr-oct bench servo3d`` publishes these rows with intervals and bench time).
 """
 
 from __future__ import annotations
@@ -20,9 +25,10 @@ from tqdm import tqdm
 
 import ctr_oct_env  # noqa: F401  (registers the envs)
 from ctr_oct_env import evaluation
-from ctr_oct_env.baselines.servos import GAIN_VARIANTS, SERVOS, make_servo
+from ctr_oct_env.baselines.servos import GAIN_VARIANTS, make_servo
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import EpisodeRecord, Outcome
+from ctr_oct_env.registration import MAX_EPISODE_STEPS, family
 from ctr_oct_env.seeds import HELD_OUT_SEED
 
 
@@ -32,7 +38,7 @@ class Row:
     gain: float
     tolerance_um: float
     paper_iterations: int | None
-    paper_error_um: float
+    paper_error_um: float | None  # None: a row the paper did not run (the volume's)
 
 
 # Baran et al., Table II and Section V.C (the 2-D rows; no iteration count for the second).
@@ -46,13 +52,41 @@ PAPER_ROWS: tuple[Row, ...] = (
     Row("xy", 0.1, 300.0, 19, 295.0),
     Row("xy", 0.1, 100.0, None, 55.0),
 )
+# The volume's rows (ctr-oct bench servo3d's): the paper's λ at the default ξ, larger gains, and
+# the paper's coarse tolerance and its best accuracy at λ = 0.3.
+VOLUME_ROWS: tuple[Row, ...] = tuple(
+    Row("xyz", gain, xi, None, None)
+    for gain, xi in ((0.1, 30.0), (0.3, 30.0), (0.6, 30.0), (0.3, 100.0), (0.3, 10.0))
+)
 PAPER_SERVO = "servo"
+VOLUME_SERVO = "servo3d"
+PLANE_ID, VOLUME_ID = "CTROCT-Coords-v1", "CTROCT3D-Coords-v1"
 MAX_STEPS = 600  # λ = 0.01 needs a few hundred iterations from a 1 mm start
+# The volume's rows (λ ≥ 0.1) end in a few tens of iterations: they run at the ids' own limit
+VOLUME_MAX_STEPS = MAX_EPISODE_STEPS
 
 
-def make_env(row: Row, render: bool = False, config: Any = None) -> gym.Env:
-    """The Coords env of one row: its task and ξ as the success tolerance."""
-    base = EnvConfig.from_any(config)
+def rows_of(env_id: str) -> tuple[Row, ...]:
+    """The protocol's rows on ``env_id``'s family: the paper's in the plane, the volume's."""
+    return VOLUME_ROWS if _volume(env_id) else PAPER_ROWS
+
+
+def _volume(env_id: str) -> bool:
+    if family(env_id) not in (family(PLANE_ID), family(VOLUME_ID)):
+        raise ValueError(f"Table II runs on a Coords id ({PLANE_ID} or {VOLUME_ID}), not "
+                         f"{env_id!r}")  # fmt: skip
+    return family(env_id) == family(VOLUME_ID)
+
+
+def max_steps(env_id: str) -> int:
+    """The rows' time limit on ``env_id``'s family (iterations)."""
+    return VOLUME_MAX_STEPS if _volume(env_id) else MAX_STEPS
+
+
+def make_env(row: Row, render: bool = False, config: Any = None, env_id: str = PLANE_ID
+             ) -> gym.Env:
+    """The Coords env (plane or volume) of one row: its task and ξ as the success tolerance."""
+    base = EnvConfig.of_family(config, volume=_volume(env_id))
     cfg = base.replace(
         task=base.task.replace(
             task=row.task,
@@ -61,19 +95,21 @@ def make_env(row: Row, render: bool = False, config: Any = None) -> gym.Env:
         )
     )
     return gym.make(
-        "CTROCT-Coords-v1",
+        env_id,
         config=cfg,
-        max_episode_steps=MAX_STEPS,
+        max_episode_steps=max_steps(env_id),
         render_mode="rgb_array" if render else None,
     )
 
 
-def run_row(row: Row, servo: str, seeds: list[int], config: Any = None) -> list[Outcome]:
+def run_row(row: Row, servo: str, seeds: list[int], config: Any = None,
+            env_id: str = PLANE_ID) -> list[Outcome]:
     """The seeded episodes of one row with one servo variant (at the row's λ and ξ), side by
     side on a native vector env (the same records as one env after the other)."""
-    env = make_env(row, config=config)
+    env = make_env(row, config=config, env_id=env_id)
     cfg = env.unwrapped.config
-    venv = evaluation.batched_env(env.spec.id, len(seeds), config=cfg, max_episode_steps=MAX_STEPS)
+    venv = evaluation.batched_env(env.spec.id, len(seeds), config=cfg,
+                                  max_episode_steps=max_steps(env_id))
     try:
         return evaluation.run_batched(venv, make_servo(servo, env, gain=row.gain), seeds, servo)
     finally:
@@ -93,6 +129,7 @@ def markdown(results: list[tuple[Row, str, dict[str, Any]]]) -> str:
     rows = []
     for row, servo, a in results:
         paper_it = "–" if row.paper_iterations is None else str(row.paper_iterations)
+        paper_error = "–" if row.paper_error_um is None else f"{row.paper_error_um:g}"
         rows.append(
             [
                 row.task.upper(),
@@ -100,7 +137,7 @@ def markdown(results: list[tuple[Row, str, dict[str, Any]]]) -> str:
                 f"{row.tolerance_um:g}",
                 servo,
                 paper_it,
-                f"{row.paper_error_um:g}",
+                paper_error,
                 f"{a['iterations_mean']:.1f}",
                 f"{a['iterations_without_probing_mean']:.1f}",
                 f"{a['final_error_mean_um'].value:.1f} / {a['final_error_median_um'].value:.1f}"
@@ -167,18 +204,26 @@ def run_table2(
     out_dir: str | Path = "reports/table2",
     episodes: int = 30,
     seed: int = HELD_OUT_SEED,
-    servos: tuple[str, ...] = GAIN_VARIANTS,
+    servos: tuple[str, ...] | None = None,
     config: Any = None,
     progress: bool = True,
     say: Callable[[str], None] | None = None,
+    env_id: str = PLANE_ID,
 ) -> tuple[str, dict[str, Any]]:
     """Every row × servo over ``episodes`` seeds; writes the report; returns (Markdown, summary).
 
-    ``say`` (the command line: a line on stderr) is told when the kernels compile (a first run).
+    ``env_id``: a plane's Coords id (the paper's rows, ``servos`` default
+    :data:`~ctr_oct_env.baselines.servos.GAIN_VARIANTS`) or a volume's (:data:`VOLUME_ROWS`,
+    default ``servo3d``). ``say`` (the command line: a line on stderr) is told when the kernels
+    compile (a first run).
     """
-    unknown = [s for s in servos if s not in SERVOS]
+    volume = _volume(env_id)
+    fits = [VOLUME_SERVO] if volume else list(GAIN_VARIANTS)  # the servos at a row's λ
+    servos = tuple(servos) if servos else ((VOLUME_SERVO,) if volume else GAIN_VARIANTS)
+    unknown = [s for s in servos if s not in fits]
     if unknown:
-        raise ValueError(f"unknown servo(s) {unknown}; choose from {list(SERVOS)}")
+        raise ValueError(f"servo(s) {unknown} cannot run Table II's rows (each at the row's λ) on "
+                         f"{env_id}; choose from {fits}")
     if episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {episodes}")
     if say is not None:
@@ -186,9 +231,9 @@ def run_table2(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(range(seed, seed + episodes))
-    jobs = [(row, s) for s in servos for row in PAPER_ROWS]
+    jobs = [(row, s) for s in servos for row in rows_of(env_id)]
     outcomes = {
-        (row, s): run_row(row, s, seeds, config)
+        (row, s): run_row(row, s, seeds, config, env_id)
         for row, s in tqdm(jobs, desc="Table II", unit="row", disable=not progress)
     }
     results = [(row, s, evaluation.aggregate(o)) for (row, s), o in outcomes.items()]
@@ -202,7 +247,7 @@ def run_table2(
         traces += tr
     evaluation.write_episodes(out, rows, traces)
     summary = {
-        "meta": {"episodes": episodes, "seeds": seeds, "servos": list(servos)},
+        "meta": {"episodes": episodes, "seeds": seeds, "servos": list(servos), "env_id": env_id},
         "rows": [
             {"task": row.task, "gain": row.gain, "tolerance_um": row.tolerance_um, "servo": s,
              "paper_iterations": row.paper_iterations, "paper_error_um": row.paper_error_um,
@@ -213,10 +258,10 @@ def run_table2(
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     (out / "table2.md").write_text(
         f"# Table II in simulation\n\n`ctr-oct servo --table2 --episodes {episodes} "
-        f"--seed {seed}`\n\n{table}"
+        f"--seed {seed}{'' if env_id == PLANE_ID else ' --env ' + env_id}`\n\n{table}"
     )
     figures = []
-    if PAPER_SERVO in servos:
+    if PAPER_SERVO in servos and not volume:
         figures = plots(out, {k: records(o) for k, o in outcomes.items()}, config)
     return table, {"results": results, "figures": figures, "outcomes": outcomes}
 
@@ -228,7 +273,8 @@ def headline(results: list[tuple[Row, str, dict[str, Any]]], servo: str = PAPER_
     ok = sum(round(a["success_rate"].value * a["episodes"]) for a in mine)
     lost = sum(a["tracking_losses"] for a in mine)
     failed = sum(a["failures"] for a in mine)
+    settings = "the volume's rows" if servo == VOLUME_SERVO else "the paper's settings"
     return (
-        f"{ok} of the {total} episodes of `{servo}` succeed with the paper's settings "
+        f"{ok} of the {total} episodes of `{servo}` succeed with {settings} "
         f"({failed} failures, {lost} of them lost tracks)."
     )

@@ -168,16 +168,19 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
 def _servo(args: argparse.Namespace) -> int:
     if not args.table2:
         raise ValueError("nothing to do: pass --table2 (the paper's Table II protocol)")
-    from ctr_oct_env.baselines.servos import GAIN_VARIANTS
-    from ctr_oct_env.baselines.table2 import headline, run_table2
-
-    servos = tuple(args.servos) if args.servos else GAIN_VARIANTS
+    from ctr_oct_env.baselines.table2 import PAPER_SERVO, VOLUME_SERVO, headline, run_table2
+    env_id = args.env
+    volume = env_id.startswith("CTROCT3D-")
+    if volume and args.publish:
+        raise ValueError(f"--publish: the volume's rows ({env_id}) are published by "
+                         "ctr-oct bench servo3d --publish")  # fmt: skip
     table, result = run_table2(
-        args.out, episodes=args.episodes, seed=args.seed, servos=servos, config=args.config,
-        say=lambda line: print(line, file=sys.stderr, flush=True),
+        args.out, episodes=args.episodes, seed=args.seed, servos=args.servos or None,
+        config=args.config, say=lambda line: print(line, file=sys.stderr, flush=True),
+        env_id=env_id,
     )  # fmt: skip
     print(table)
-    print(headline(result["results"]))
+    print(headline(result["results"], VOLUME_SERVO if volume else PAPER_SERVO))
     print(f"report written to {args.out}/")
     if args.publish:
         _publish_table2(args, result)
@@ -221,8 +224,12 @@ def _add_servo(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--servos",
         nargs="*",
-        help="servo, servo-broyden, servo-adaptive, servo-broyden-adaptive (default: all four)",
+        help="servo, servo-broyden, servo-adaptive, servo-broyden-adaptive (default: all four; "
+        "a volume id: servo3d)",
     )
+    p.add_argument("--env", default="CTROCT-Coords-v1",
+                   help="a Coords id: the plane's (the paper's rows) or CTROCT3D-Coords-v1 (the "
+                   "volume's rows, servo3d at each row's λ)")  # fmt: skip
     p.add_argument("--config", default=None, help="env preset or YAML (default: the built-in)")
     p.add_argument("--out", default="reports/table2", help="report folder")
     _add_publish(p)

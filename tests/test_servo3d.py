@@ -88,3 +88,21 @@ def test_one_servo_registry_builds_each_kind_for_its_ids_and_refuses_the_other()
     assert {n: resolve_policy(n).env_id for n in ("servo", "servo3d")} == {
         "servo": "CTROCT-Coords-v1", "servo3d": "CTROCT3D-Coords-v1"}
     assert set(SERVOS) > VOLUME_SERVOS
+
+
+def test_table2_runs_the_volume_rows_with_the_volume_servo(tmp_path) -> None:
+    import json
+
+    from ctr_oct_env.baselines import table2
+
+    table, result = table2.run_table2(tmp_path, episodes=1, env_id="CTROCT3D-Coords-v1",
+                                      progress=False)  # fmt: skip
+    rows = [(row.task, row.gain, row.tolerance_um, s) for row, s, _ in result["results"]]
+    assert rows == [("xyz", r.gain, r.tolerance_um, "servo3d") for r in table2.VOLUME_ROWS]
+    assert table.count("| XYZ |") == len(table2.VOLUME_ROWS) and result["figures"] == []
+    assert json.loads((tmp_path / "summary.json").read_text())["meta"]["env_id"] == (
+        "CTROCT3D-Coords-v1")
+    with pytest.raises(ValueError, match=r"servo\(s\) \['servo'\] cannot run"):
+        table2.run_table2(tmp_path, episodes=1, env_id="CTROCT3D-Coords-v1", servos=("servo",))
+    with pytest.raises(ValueError, match="Table II runs on a Coords id"):
+        table2.run_table2(tmp_path, episodes=1, env_id="CTROCT3D-Image-v1")

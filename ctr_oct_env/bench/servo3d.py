@@ -1,7 +1,9 @@
 """``ctr-oct bench servo3d``: the paper's Table II protocol in 3-D, for the generalised servo.
 
-Rows (λ, ξ), each on the same held-out starts and targets of ``CTROCT3D-Coords-v1`` (the env's
-tolerance set to the row's ξ, so the stop rule and the success test agree):
+The rows of ``ctr-oct servo --table2 --env CTROCT3D-Coords-v1`` (one protocol, one episode loop:
+:mod:`ctr_oct_env.baselines.table2`) with intervals and bench time: (λ, ξ), each on the same
+held-out starts and targets of ``CTROCT3D-Coords-v1`` (the env's tolerance set to the row's ξ,
+so the stop rule and the success test agree):
 
 - λ = 0.1, ξ = 30 µm: the paper's gain at the default tolerance;
 - λ = 0.3 and 0.6, ξ = 30 µm: larger gains, fewer iterations, larger stage moves (the bench
@@ -15,26 +17,25 @@ acquisitions on the instrument (``info["episode_bench_s"]``). Brackets: 95 % boo
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 
-from ctr_oct_env import evaluation
-from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
+from ctr_oct_env.baselines.table2 import VOLUME_ID, VOLUME_ROWS, VOLUME_SERVO
+from ctr_oct_env.baselines.table2 import run_row as table2_row
 from ctr_oct_env.evaluation import EpisodeRecord
 from ctr_oct_env.seeds import HELD_OUT_SEED
 from ctr_oct_env.stats import estimate
 
-ROWS = ((0.1, 30.0), (0.3, 30.0), (0.6, 30.0), (0.3, 100.0), (0.3, 10.0))
+ROWS = tuple((row.gain, row.tolerance_um) for row in VOLUME_ROWS)  # Table II's volume rows
 
 
 def run_row(gain: float, tolerance_um: float, episodes: int, seed0: int = HELD_OUT_SEED
             ) -> list[EpisodeRecord | None]:
-    """Episodes of the servo at (λ, ξ) through the harness's episode loop; one record each
+    """Episodes of the servo at (λ, ξ): Table II's row on the volume id
+    (:func:`ctr_oct_env.baselines.table2.run_row`, the one episode loop); one record each
     (None: the episode raised, counted as a failure)."""
-    env = gym.make("CTROCT3D-Coords-v1", config={"task": {"tolerance_um": tolerance_um}})
-    servo = VisualServo3DPolicy.from_env(env, gain=gain, tolerance_um=tolerance_um)
-    seeds = range(seed0, seed0 + episodes)
-    return [o.record for o in evaluation.run_seeds(env, servo, seeds, f"servo3d λ {gain:g}")]
+    row = next(r for r in VOLUME_ROWS if (r.gain, r.tolerance_um) == (gain, tolerance_um))
+    seeds = list(range(seed0, seed0 + episodes))
+    return [o.record for o in table2_row(row, VOLUME_SERVO, seeds, env_id=VOLUME_ID)]
 
 
 def _summary(records: list[EpisodeRecord | None]) -> dict[str, object]:
