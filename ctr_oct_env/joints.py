@@ -1,16 +1,19 @@
-"""Actuated joint sets: which of the six joints (α1-3, ρ1-3) a task moves, and how well.
+"""Actuated joint sets: which of the 2n joints (α1, ρ1, ..., αn, ρn) a task moves, and how well.
 
-A joint set names its actuated *inputs*: single joints (``"alpha1"`` ... ``"rho3"``) or the
-paper's coupled translation ``"rho23"`` (ρ2 = ρ3 moved together, Baran et al. Sec. IV). Every
-joint not in the set stays at home. :class:`JointSet` maps an input vector u (k,) (rad, m) to
-the joints q (6,) and back, owns the action scaling (:meth:`JointSet.command`: an action in
-[-1, 1]^k times the per-input increment ``scale``, added to the last command), and
-:func:`tip_jacobian` estimates the 3 × k tip Jacobian in the B-scan frame by central differences
-of the kinematics (µm per rad, µm per m).
+A joint set names its actuated *inputs*, per tube: single joints (``"alpha1"`` ... ``"rho4"``)
+or a coupled translation of two neighbours (``"rho23"``: the paper's ρ2 = ρ3 moved together,
+Baran et al. Sec. IV; ``"rho12"``, ``"rho34"``). Every joint not in the set stays at home.
+:class:`JointSet` maps an input vector u (k,) (rad, m) to the joints q (2n,) of an n-tube robot
+(1 to 4 tubes; :func:`inputs_of` lists an n-tube robot's inputs) and back, owns the action
+scaling (:meth:`JointSet.command`: an action in [-1, 1]^k times the per-input increment
+``scale``, added to the last command), and :func:`tip_jacobian` estimates the 3 × k tip Jacobian
+in the B-scan frame by central differences of the kinematics (µm per rad, µm per m).
 
-The paper's 2-D task is the set :data:`PAPER_INPUTS` = (α3, ρ2 = ρ3) with fixed increments
-(``step``, rad and m); the 3-D task's sets are scaled from the home Jacobian instead (every input
-moves the tip the same distance at |a| = 1, see ``ctr_oct_env.envs.base3d.action_scale``).
+The paper's 2-D task is the set :data:`PAPER_INPUTS` = (α3, ρ2 = ρ3) (on n tubes
+:func:`paper_inputs`: the innermost rotation and the two innermost translations) with fixed
+increments (``step``, rad and m); the 3-D task's sets are scaled from the home Jacobian instead
+(every input moves the tip the same distance at |a| = 1, see
+``ctr_oct_env.envs.base3d.action_scale``).
 
 The conditioning of a set (:func:`conditioning`) is computed on the *column-normalised*
 Jacobian: each column divided by its norm, so the figure does not depend on the units or the
@@ -32,31 +35,59 @@ from ctr_oct_env.config import StrictModel
 
 __all__ = [
     "INPUTS",
+    "MAX_TUBES",
     "PAPER_INPUTS",
     "InputName",
     "JointSet",
     "JointSetConfig",
     "candidate_sets",
     "conditioning",
+    "inputs_of",
+    "paper_inputs",
     "tip_jacobian",
 ]
 
-InputName = Literal["alpha1", "rho1", "alpha2", "rho2", "alpha3", "rho3", "rho23"]
-INPUTS: tuple[InputName, ...] = ("alpha1", "rho1", "alpha2", "rho2", "alpha3", "rho3", "rho23")
-PAPER_INPUTS: tuple[InputName, ...] = ("alpha3", "rho23")  # Baran et al. Sec. IV: α3, ρ2 = ρ3
-# Which entries of q = [α1, ρ1, α2, ρ2, α3, ρ3] each input moves (with weight 1); an input is
-# read back (JointSet.u) from the last of them (ρ23: ρ3, the innermost stage).
-_COLUMNS: dict[str, tuple[int, ...]] = {
-    "alpha1": (0,), "rho1": (1,), "alpha2": (2,), "rho2": (3,), "alpha3": (4,), "rho3": (5,),
-    "rho23": (3, 5),
-}  # fmt: skip
+MAX_TUBES = 4  # robots of 1 to 4 tubes (RobotConfig); inputs are named per tube
+InputName = Literal["alpha1", "rho1", "alpha2", "rho2", "alpha3", "rho3", "alpha4", "rho4",
+                    "rho12", "rho23", "rho34"]  # fmt: skip
+
+
+def _columns(name: str) -> tuple[int, ...]:
+    """Which entries of q = [α1, ρ1, α2, ρ2, ...] an input moves (with weight 1): ``alpha<i>``
+    and ``rho<i>`` tube i's, ``rho<i><i+1>`` both translations of a pair moved together."""
+    digits = [int(c) for c in name.removeprefix("alpha").removeprefix("rho")]
+    if name.startswith("alpha"):
+        return (2 * digits[0] - 2,)
+    return tuple(2 * d - 1 for d in digits)
+
+
+def inputs_of(n_tubes: int) -> tuple[str, ...]:
+    """The inputs of an n-tube robot: every single joint and the paper's coupled translation of
+    the two innermost tubes (``rho23`` for three tubes)."""
+    singles = tuple(f"{j}{i}" for i in range(1, n_tubes + 1) for j in ("alpha", "rho"))
+    return singles + ((f"rho{n_tubes - 1}{n_tubes}",) if n_tubes >= 2 else ())
+
+
+def paper_inputs(n_tubes: int) -> tuple[str, str]:
+    """The paper's 2-D task on an n-tube robot: the innermost rotation and the two innermost
+    translations moved together (Baran et al. Sec. IV: α3, ρ2 = ρ3 on three tubes)."""
+    if not 2 <= n_tubes <= MAX_TUBES:
+        raise ValueError(f"the paper's task moves the two innermost tubes: it needs 2 to "
+                         f"{MAX_TUBES} tubes, got {n_tubes}")  # fmt: skip
+    return (f"alpha{n_tubes}", f"rho{n_tubes - 1}{n_tubes}")
+
+
+INPUTS: tuple[str, ...] = inputs_of(3)  # the prototype's (Table I: three tubes)
+PAPER_INPUTS: tuple[str, ...] = paper_inputs(3)  # Baran et al. Sec. IV: α3, ρ2 = ρ3
+# An input is read back (JointSet.u) from the last joint it moves (ρ23: ρ3, the innermost stage).
+_COLUMNS: dict[str, tuple[int, ...]] = {n: _columns(n) for n in InputName.__args__}
 # Central-difference steps: small against the field, large against the solver tolerance.
 FD_STEP = {"rad": 1e-3, "m": 10e-6}
 # Largest action increment an input may be given (a step beyond them outruns the tracker's search
 # window by far; they were the 2-D config's bounds before the joint set owned the scaling).
 MAX_STEP = {"rad": 0.5, "m": 2e-3}
-_SYMBOLS = {"alpha1": "α1", "rho1": "ρ1", "alpha2": "α2", "rho2": "ρ2", "alpha3": "α3",
-            "rho3": "ρ3", "rho23": "ρ"}  # fmt: skip
+_SYMBOLS = {n: ("ρ" if len(n) == 5 else n.replace("alpha", "α").replace("rho", "ρ"))
+            for n in _COLUMNS}  # a coupled pair is written ρ (ρ2 = ρ3)  # fmt: skip
 
 
 def is_rotary(name: str) -> bool:
@@ -115,7 +146,7 @@ class JointSetConfig(StrictModel):
 
 
 class JointSet:
-    """u (k,) ↔ q (6,) for one :class:`JointSetConfig` around a home q (rad, m), and the action
+    """u (k,) ↔ q (2n,) for one :class:`JointSetConfig` around a home q (rad, m), and the action
     scaling: ``scale`` (k,) is each input's increment at |a| = 1 (rad or m), from the argument,
     else the config's ``step`` (None: :meth:`command` is not available)."""
 
@@ -126,9 +157,15 @@ class JointSet:
         step = scale if scale is not None else self.config.step
         self.scale = None if step is None else np.asarray(step, dtype=np.float64)
         self.q_home = np.zeros(6) if q_home is None else np.asarray(q_home, dtype=np.float64)
-        if self.q_home.shape != (6,):
-            raise ValueError(f"q_home must have shape (6,) (three tubes), got {self.q_home.shape}")
-        self.matrix = np.zeros((6, len(self.inputs)))  # q = q_home + matrix @ u
+        size = self.q_home.shape[0] if self.q_home.ndim == 1 else 0
+        if not (size % 2 == 0 and 2 <= size <= 2 * MAX_TUBES):
+            raise ValueError(f"q_home must have shape (2n,) for n = 1 to {MAX_TUBES} tubes, got "
+                             f"{self.q_home.shape}")  # fmt: skip
+        beyond = [n for n in self.inputs if max(_COLUMNS[n]) >= size]
+        if beyond:
+            raise ValueError(f"inputs {beyond} move tubes this {size // 2}-tube robot does not "
+                             f"have; its inputs are {list(inputs_of(size // 2))}")  # fmt: skip
+        self.matrix = np.zeros((size, len(self.inputs)))  # q = q_home + matrix @ u
         for j, name in enumerate(self.inputs):
             self.matrix[list(_COLUMNS[name]), j] = 1.0
         self.rotary = np.array([is_rotary(n) for n in self.inputs])
@@ -139,7 +176,7 @@ class JointSet:
 
     @property
     def symbols(self) -> tuple[str, ...]:
-        """The inputs as the docs write them: α1 ... ρ3, ρ for ρ2 = ρ3."""
+        """The inputs as the docs write them: α1 ... ρ4, ρ for a coupled pair (ρ2 = ρ3)."""
         return tuple(_SYMBOLS[n] for n in self.inputs)
 
     def scaled(self, scale: np.ndarray) -> JointSet:
@@ -164,11 +201,11 @@ class JointSet:
         return u_last + np.clip(a, -1.0, 1.0) * self.scale
 
     def q(self, u: np.ndarray) -> np.ndarray:
-        """Joints (6,) of inputs u (k,) (rad, m); joints outside the set at home."""
+        """Joints (2n,) of inputs u (k,) (rad, m); joints outside the set at home."""
         return self.q_home + self.matrix @ np.asarray(u, dtype=np.float64)
 
     def u(self, q: np.ndarray) -> np.ndarray:
-        """Inputs (k,) of joints q (6,): the last joint each input moves, minus home."""
+        """Inputs (k,) of joints q (2n,): the last joint each input moves, minus home."""
         arr = np.asarray(q, dtype=np.float64) - self.q_home
         return np.array([arr[_COLUMNS[n][-1]] for n in self.inputs])
 
@@ -202,10 +239,12 @@ def conditioning(jac: np.ndarray) -> float:
     return float(s[0] / s[-1]) if s[-1] > 0.0 else float("inf")
 
 
-def candidate_sets(size: int = 3, names: Iterable[str] = INPUTS) -> list[tuple[str, ...]]:
-    """Every set of ``size`` inputs that moves each joint at most once."""
+def candidate_sets(size: int = 3, names: Iterable[str] | None = None, n_tubes: int = 3
+                   ) -> list[tuple[str, ...]]:
+    """Every set of ``size`` inputs (of ``names``, default an ``n_tubes`` robot's) that moves each
+    joint at most once."""
     out = []
-    for combo in combinations(tuple(names), size):
+    for combo in combinations(tuple(inputs_of(n_tubes) if names is None else names), size):
         cols = [c for n in combo for c in _COLUMNS[n]]
         if len(cols) == len(set(cols)):
             out.append(combo)

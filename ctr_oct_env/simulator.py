@@ -16,6 +16,7 @@ joined by the scene (the fiber pose). ``reset`` and ``move`` run both; the bench
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -81,6 +82,13 @@ class SimConfig(StrictModel):
         "n slices around the last tracked depth (the 3-D ids)",
     )
 
+    @field_validator("robot", mode="before")
+    @classmethod
+    def _robot_preset(cls, v: Any) -> Any:
+        """A robot preset name (``configs/robot_<name>.yaml``: ``baran2017``, ``two_tube``,
+        ``four_tube``) or a YAML path."""
+        return RobotConfig.from_any(v) if isinstance(v, (str, Path)) else v
+
     @field_validator("sample")
     @classmethod
     def _known_sample(cls, v: str | SampleConfig) -> str | SampleConfig:
@@ -94,7 +102,7 @@ class Measurement:
     """One control iteration, in a plane (one B-scan) or a volume (a C-scan stack): true values
     from the simulator, tracked ones from the image, and the iteration's bench time."""
 
-    q: np.ndarray  # actual joints after the stages, [α1, ρ1, α2, ρ2, α3, ρ3] (rad, m)
+    q: np.ndarray  # actual joints after the stages (2n,), [α1, ρ1, α2, ρ2, ...] (rad, m)
     q_commanded: np.ndarray  # commanded joints after limits (rad, m)
     actuator_limited: bool  # a joint or velocity limit clipped the command
     tip: np.ndarray  # true fiber end [x_px, y_px, out_of_plane_m]

@@ -36,7 +36,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from ctr_oct_env.config import StrictModel
-from ctr_oct_env.joints import PAPER_INPUTS, JointSet, JointSetConfig, tip_jacobian
+from ctr_oct_env.joints import JointSet, JointSetConfig, paper_inputs, tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
 
 if TYPE_CHECKING:
@@ -308,7 +308,7 @@ class PositioningTask:
     def sample(self, sim: Simulator, rng: np.random.Generator, joints: JointSet | None = None,
                half: np.ndarray | None = None, surface_px: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray]:
-        """Start joints (6,) with the tip in view and a reachable target (image px, and m out of
+        """Start joints (2n,) with the tip in view and a reachable target (image px, and m out of
         plane in a volume).
 
         The target is the tip of another such configuration, at least
@@ -319,7 +319,8 @@ class PositioningTask:
         """
         cfg = self.config
         if joints is None:
-            joints = JointSet(JointSetConfig(inputs=PAPER_INPUTS), sim.robot.q_home)
+            joints = JointSet(JointSetConfig(inputs=paper_inputs(sim.robot.n_tubes)),
+                              sim.robot.q_home)
         half = self.input_ranges(sim, joints) if half is None else half
         home = np.zeros(joints.k)
         start_u, start_tip, q_start = self._draw(sim, joints, rng, half, home, None, surface_px)

@@ -8,6 +8,7 @@ import pytest
 from ctr_oct_env.bench import jointsets
 from ctr_oct_env.config import ConfigError
 from ctr_oct_env.joints import (
+    INPUTS,
     PAPER_INPUTS,
     JointSet,
     JointSetConfig,
@@ -29,7 +30,29 @@ def test_overlapping_inputs_are_rejected_naming_them() -> None:
     with pytest.raises(ConfigError, match="rho3"):
         JointSetConfig(inputs=("rho23", "rho3", "alpha1"))
     with pytest.raises(ConfigError, match="inputs"):
-        JointSetConfig(inputs=("alpha4",))
+        JointSetConfig(inputs=("alpha5",))
+
+
+def test_inputs_are_named_per_tube_for_robots_of_one_to_four_tubes() -> None:
+    from ctr_oct_env.joints import inputs_of, paper_inputs
+
+    assert inputs_of(3) == INPUTS and paper_inputs(3) == PAPER_INPUTS
+    assert paper_inputs(2) == ("alpha2", "rho12") and paper_inputs(4) == ("alpha4", "rho34")
+    four = JointSet(JointSetConfig(inputs=paper_inputs(4)), np.zeros(8))
+    np.testing.assert_array_equal(four.q([0.2, 1e-3]), [0, 0, 0, 0, 0, 1e-3, 0.2, 1e-3])
+    np.testing.assert_array_equal(four.u(four.q([0.2, 1e-3])), [0.2, 1e-3])
+    assert four.symbols == ("α4", "ρ")
+    with pytest.raises(ValueError, match=r"inputs \['alpha4'\] move tubes this 3-tube robot"):
+        JointSet(JointSetConfig(inputs=("alpha4", "rho3")), np.zeros(6))
+    with pytest.raises(ValueError, match="2 to 4 tubes"):
+        paper_inputs(1)
+    assert all(max(max(_cols(n)) for n in s) < 4 for s in candidate_sets(2, n_tubes=2))
+
+
+def _cols(name: str) -> tuple[int, ...]:
+    from ctr_oct_env.joints import _COLUMNS
+
+    return _COLUMNS[name]
 
 
 def test_candidates_never_move_a_joint_twice() -> None:

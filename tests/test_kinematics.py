@@ -9,6 +9,8 @@ inside the actuation unit and along the exposed overlap.
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 
@@ -252,3 +254,111 @@ def test_make_kinematics_names() -> None:
     assert isinstance(make_kinematics("compliant", ROBOT, n_nodes=20), CompliantKinematics)
     with pytest.raises(ValueError, match="unknown kinematics"):
         make_kinematics("soft")  # type: ignore[arg-type]
+
+
+# -- robots of 2 to 4 tubes against an independent solution of the same model ------------------
+def _pieces(robot: RobotConfig, q: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Bases β, tips, curve starts (m) and the breaks of the exposed length [0, last tip]."""
+    beta = robot.base_home_m + q[1::2]
+    tip, bend = beta + robot.tube_lengths_m, beta + robot.straight_lengths_m
+    return beta, tip, bend, np.array(sorted({0.0, *(float(x) for x in (*tip, *bend) if x > 0)}))
+
+
+def _bending(robot: RobotConfig, s: float, tip: np.ndarray, bend: np.ndarray) -> tuple:
+    """EI_i κ_i(s) of the tubes present at s and their Σ EI (the pieces are constant)."""
+    present = s < tip
+    kappa = np.where(present & (s >= bend), robot.curvatures_per_m, 0.0)
+    ei = robot.bending_stiffness_nm2
+    return ei * kappa, np.sum(ei[present])
+
+
+def _scipy_solution(robot: RobotConfig, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Twist rates at the front plate c_i (1/m) and the tip (m) by scipy's collocation BVP
+    solver and an adaptive ODE integration, written from the model's equations alone:
+    θ_i'' = (EI_i κ_i / GJ_i) Σ_j (EI_j κ_j / Σ EI) sin(θ_i − θ_j) on [0, L], θ_i(0) + β_i θ_i'(0)
+    = α_i (the straight transmission twists at a constant rate), θ_i'(L) = 0 (free tips); the
+    backbone's tangent turns toward Σ EI_j κ_j (cos θ_j, sin θ_j) / Σ EI in the torsion-free
+    frame. One BVP variable block per piece of constant tube set, joined by continuity."""
+    from scipy.integrate import solve_bvp, solve_ivp
+
+    n, alpha = robot.n_tubes, q[0::2]
+    beta, tip, bend, brk = _pieces(robot, q)
+    spans = np.diff(brk)
+    parts = [_bending(robot, 0.5 * (a + b), tip, bend) for a, b in pairwise(brk)]
+    gj = robot.torsional_stiffness_nm2
+
+    def rhs(_t: np.ndarray, y: np.ndarray) -> np.ndarray:
+        out = np.empty_like(y)
+        for p, ((eik, total), h) in enumerate(zip(parts, spans, strict=True)):
+            th, w = y[2 * n * p : 2 * n * p + n], y[2 * n * p + n : 2 * n * (p + 1)]
+            pull = np.einsum("j,ijk->ik", eik / total, np.sin(th[:, None] - th[None, :]))
+            out[2 * n * p : 2 * n * p + n] = h * w
+            out[2 * n * p + n : 2 * n * (p + 1)] = h * (eik / gj)[:, None] * pull
+        return out
+
+    def bc(ya: np.ndarray, yb: np.ndarray) -> np.ndarray:
+        joins = [yb[2 * n * p : 2 * n * (p + 1)] - ya[2 * n * (p + 1) : 2 * n * (p + 2)]
+                 for p in range(len(parts) - 1)]  # fmt: skip
+        return np.concatenate([ya[:n] + beta * ya[n : 2 * n] - alpha, *joins, yb[-n:]])
+
+    mesh = np.linspace(0.0, 1.0, 50)
+    guess = np.tile(np.r_[alpha, np.zeros(n)], len(parts))[:, None] * np.ones(mesh.size)
+    sol = solve_bvp(rhs, bc, mesh, guess, tol=1e-10, max_nodes=100_000)
+    assert sol.success, sol.message
+    pos, rot = np.zeros(3), np.eye(3)
+    for p, ((eik, total), (a, b)) in enumerate(zip(parts, pairwise(brk), strict=True)):
+
+        def shape(s: float, z: np.ndarray, p: int = p, a: float = a, b: float = b,
+                  eik: np.ndarray = eik, total: float = total) -> np.ndarray:
+            th = sol.sol((s - a) / (b - a))[2 * n * p : 2 * n * p + n]
+            dx, dy = eik @ np.cos(th) / total, eik @ np.sin(th) / total
+            r = z[3:].reshape(3, 3)
+            turn = np.array([[0.0, 0.0, dx], [0.0, 0.0, dy], [-dx, -dy, 0.0]])
+            return np.r_[r[:, 2], (r @ turn).ravel()]
+
+        run = solve_ivp(shape, (a, b), np.r_[pos, rot.ravel()], rtol=1e-11, atol=1e-13)
+        pos, rot = run.y[:3, -1], run.y[3:, -1].reshape(3, 3)
+    return sol.sol(0.0)[n : 2 * n], pos
+
+
+@pytest.mark.parametrize("name", ["two_tube", "baran2017", "four_tube"])
+def test_compliant_model_of_any_tube_count_equals_an_independent_bvp_solve(name: str) -> None:
+    """Measured: tips within 0.01 µm of scipy's solution at the default 30 RK4 steps, twist
+    rates within 1e-9 1/m, on 2, 3 and 4 tubes."""
+    robot = RobotConfig.from_any(name)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        q = robot.q_home.copy()
+        q[0::2] = rng.uniform(-1.0, 1.0, robot.n_tubes)
+        q[-1] = q[-3] = rng.uniform(-5e-3, 5e-3)  # the innermost pair's translation
+        model = CompliantKinematics(robot, tol_residual_per_m=1e-10)
+        tip = model.tip_position(q)
+        rates, reference = _scipy_solution(robot, q)
+        assert model.last_solution is not None
+        np.testing.assert_allclose(model.last_solution.twist_rate_base_per_m, rates, atol=1e-8)
+        assert np.linalg.norm(tip - reference) < 0.05e-6, (q, tip, reference)
+
+
+@pytest.mark.parametrize("name", ["two_tube", "four_tube"])
+def test_snapping_is_detected_for_any_tube_count(name: str) -> None:
+    """Turning the innermost tube from 0 the stable branch folds (2 tubes near 3.6 rad, 4 near
+    6.25 rad): the model raises "snapping" there, with the shooting Jacobian's determinant
+    falling toward 0 on the way, and keeps its last good solution; a robot of ten times the
+    torsional stiffness does not snap on the same sweep."""
+    robot = RobotConfig.from_any(name)
+    model = CompliantKinematics(robot)
+    q, dets = robot.q_home.copy(), []
+    with pytest.raises(KinematicsError) as info:
+        for a in np.arange(0.0, 3 * np.pi, 0.05):
+            q[-2] = a
+            model.tip_position(q)
+            assert model.last_solution is not None
+            dets.append(model.last_solution.jacobian_det)
+    assert info.value.reason == "snapping"
+    assert 0 < dets[-1] < 0.2 * dets[0], (dets[0], dets[-1])
+    q[-2] -= 0.05  # the warm start keeps the last good solution: the previous q still solves
+    model.tip_position(q)
+    stiff = CompliantKinematics(robot, torsional_stiffness_scale=10.0)
+    for a in np.arange(0.0, 3 * np.pi, 0.05):
+        q[-2] = a
+        stiff.tip_position(q)

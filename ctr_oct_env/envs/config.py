@@ -18,7 +18,8 @@ from ctr_oct_env.config import (
     preset_names,
     preset_text,
 )
-from ctr_oct_env.joints import PAPER_INPUTS, JointSetConfig
+from ctr_oct_env.joints import JointSetConfig, paper_inputs
+from ctr_oct_env.kinematics import RobotConfig
 from ctr_oct_env.randomization import RandomizationConfig
 from ctr_oct_env.simulator import SimConfig
 from ctr_oct_env.tasks import TASKS, Task3DConfig, TaskConfig, TaskRules
@@ -129,8 +130,11 @@ class EnvConfig(StrictModel):
         task = dict(task or {})
         task.setdefault("task", "xyz" if volume is not None else "xy")
         data["task"] = task
+        n_tubes = _tube_count(data.get("sim"))
         if volume is None:
-            data["joints"] = _paper_joints(data)
+            data["joints"] = _paper_joints(data, n_tubes)
+        else:
+            data["joints"] = _volume_joints(data.get("joints"), n_tubes)
         return data
 
     @model_validator(mode="after")
@@ -142,10 +146,12 @@ class EnvConfig(StrictModel):
                 f"{list(TASKS)}, the volume's 'xyz'"
             )
         if not self.volume:
-            if tuple(self.joints.inputs) != PAPER_INPUTS:
+            paper = paper_inputs(self.sim.robot.n_tubes)
+            if tuple(self.joints.inputs) != paper:
                 raise ValueError(
-                    f"the 2-D ids actuate the paper's inputs {list(PAPER_INPUTS)}, got "
-                    f"{list(self.joints.inputs)}; other joint sets are the 3-D ids' (CTROCT3D-*)"
+                    f"the 2-D ids actuate the paper's inputs {list(paper)} (on this "
+                    f"{self.sim.robot.n_tubes}-tube robot), got {list(self.joints.inputs)}; other "
+                    "joint sets are the 3-D ids' (CTROCT3D-*)"
                 )
             if self.joints.step is None:
                 raise ValueError("joints.step is required: [Δα3 rad, Δρ m] at |a| = 1")
@@ -175,8 +181,23 @@ class EnvConfig(StrictModel):
         return self.step[1]
 
 
-def _paper_joints(data: dict[str, Any]) -> dict[str, Any]:
-    """A plane's ``joints``: the paper's inputs and steps for what a mapping leaves out;
+def _tube_count(sim: Any) -> int:
+    """The tube count of a ``sim`` config or mapping (3, the prototype's, when its robot is left
+    out or does not validate: the field's own validation reports that)."""
+    if isinstance(sim, SimConfig):
+        return sim.robot.n_tubes
+    robot = sim.get("robot") if isinstance(sim, Mapping) else None
+    if robot is None:
+        return RobotConfig().n_tubes
+    try:
+        return RobotConfig.from_any(robot).n_tubes
+    except ValueError:
+        return RobotConfig().n_tubes
+
+
+def _paper_joints(data: dict[str, Any], n_tubes: int) -> dict[str, Any]:
+    """A plane's ``joints``: the paper's inputs (on ``n_tubes``, :func:`paper_inputs`) and steps
+    for what a mapping leaves out;
     ``max_delta_alpha3_rad`` / ``max_delta_rho_m`` (before the joint set owned the scaling) read
     as ``joints.step``, for one version (popped from ``data``)."""
     joints = data.get("joints")
@@ -193,8 +214,26 @@ def _paper_joints(data: dict[str, Any]) -> dict[str, Any]:
             raise ValueError("give joints.step or the old max_delta_* keys, not both")
         joints["step"] = tuple(data.pop(k, d) for k, d in zip(_OLD_STEP_KEYS, PAPER_STEP,
                                                                strict=True))
-    joints.setdefault("inputs", PAPER_INPUTS)
+    joints.setdefault("inputs", paper_inputs(n_tubes))
     joints.setdefault("step", PAPER_STEP)
+    return joints
+
+
+def volume_inputs(n_tubes: int) -> tuple[str, ...]:
+    """A volume's default inputs on an n-tube robot: the outer rotation and the two innermost
+    translations (α1, ρ2, ρ3 on three tubes: ``ctr-oct bench jointsets``'s choice for the
+    prototype; on 2 and 4 tubes the same pattern, not a study of those robots)."""
+    if n_tubes < 2:
+        raise ValueError(f"a volume's task needs three inputs: 2 to 4 tubes, got {n_tubes}")
+    return ("alpha1", f"rho{n_tubes - 1}", f"rho{n_tubes}")
+
+
+def _volume_joints(joints: Any, n_tubes: int) -> Any:
+    """A volume's ``joints``, with :func:`volume_inputs` when a mapping leaves them out."""
+    if isinstance(joints, JointSetConfig):
+        return joints
+    joints = dict(joints or {})
+    joints.setdefault("inputs", volume_inputs(n_tubes))
     return joints
 
 

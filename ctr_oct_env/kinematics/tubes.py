@@ -183,7 +183,7 @@ class RobotConfig(StrictModel):
 
     @property
     def q_home(self) -> np.ndarray:
-        """Home joints (6,) for three tubes: all angles 0, all ρ 0."""
+        """Home joints (2n,) for n tubes: all angles 0, all ρ 0."""
         return np.zeros(2 * self.n_tubes)
 
     @property
