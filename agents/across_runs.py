@@ -323,14 +323,17 @@ def report(agg: dict[str, Any], outcome: Any, figures: Sequence[str], command: s
 def protocol(outcome: Any) -> str:
     """The benchmark's protocol and cost, in words."""
     spec = outcome.spec
-    agents = ", ".join(f"{a.name} ({a.algo.upper()}, `{a.env}`)" for a in spec.agents)
+    agents = ", ".join(f"{a.name} ({a.algo.upper()}, `{a.env}`"
+                       + (f", trained on `{a.env_config}`" if a.env_config else "") + ")"
+                       for a in spec.agents)  # fmt: skip
     steps = sorted({r["timesteps"] for r in outcome.records})
     train = sum(r["train_s"] for r in outcome.records)
     text = (
         f"Agents: {agents}; training seeds {', '.join(map(str, spec.seeds))}; task(s) "
         f"{', '.join(spec.tasks)}; {len(outcome.records)} runs finished"
         f" ({', '.join(f'{s:,}' for s in steps)} timesteps), {len(outcome.failed)} failed. "
-        f"Each run's best model on {spec.episodes} held-out episodes per condition (seeds "
+        f"Each run's best model on {spec.episodes} held-out episodes per condition"
+        + (f" of `{spec.eval_config}`" if spec.eval_config else "") + " (seeds "
         f"{HELD_OUT_SEED}–{HELD_OUT_SEED + spec.episodes - 1}"
         + (f", ξ = {spec.tolerance_um:g} µm, the ξ the agents trained at"
            + "".join(f"; {a} trained over a range of ξ and is told this one"

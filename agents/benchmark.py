@@ -42,6 +42,7 @@ import yaml
 
 from ctr_oct_env.agents.config import ALGOS, TrainConfig, load_config, short_name
 from ctr_oct_env.agents.evaluate import CONDITIONS, DEFAULT_EPISODES
+from ctr_oct_env.calibration.transfer import resolve as resolve_config
 from ctr_oct_env.config import ConfigError, preset_text
 from ctr_oct_env.registration import PLANE_IDS
 
@@ -49,8 +50,8 @@ SPECS_DIR = "benchmarks"  # configs/benchmarks/<name>.yaml, package data
 DEFAULT_SPEC = "default"
 RETRIES = 1
 SPEC_KEYS = ("name", "agents", "seeds", "tasks", "episodes", "conditions", "servos", "tolerance_um",
-             "description")  # fmt: skip
-AGENT_KEYS = ("name", "algo", "env", "config", "timesteps")
+             "eval_config", "description")  # fmt: skip
+AGENT_KEYS = ("name", "algo", "env", "config", "env_config", "timesteps")
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,9 @@ class AgentEntry:
     env: str
     config: str | None = None
     timesteps: int | None = None
+    # the env config it trains on (None: its training config's), e.g. "calibration:calibrated"
+    # (ctr_oct_env.calibration.transfer), a preset name or a YAML path
+    env_config: str | None = None
 
 
 @dataclass
@@ -77,6 +81,9 @@ class Spec:
     servos: list[str] = field(default_factory=lambda: ["servo", "servo-tuned"])
     # ξ to train (replacing the configs') and evaluate at, servos too (None: the env's)
     tolerance_um: float | None = None
+    # the env config every run and servo is evaluated on, the conditions applied to it (None: the
+    # default), e.g. "calibration:bench" (ctr_oct_env.calibration.transfer)
+    eval_config: str | None = None
     description: str = ""
 
 
@@ -92,6 +99,7 @@ class Run:
     episodes: int
     conditions: tuple[str, ...]
     tolerance_um: float | None = None  # the evaluation's ξ (None: the env's)
+    eval_config: str | None = None  # the evaluation's env config (None: the default)
 
     def fingerprint(self) -> str:
         """What makes two runs the same run (its config and protocol), as a short hash."""
@@ -101,6 +109,8 @@ class Run:
         protocol = {"config": config, "episodes": self.episodes, "conditions": self.conditions}
         if self.tolerance_um is not None:
             protocol["tolerance_um"] = self.tolerance_um
+        if self.eval_config is not None:
+            protocol["eval_config"] = resolve_config(self.eval_config)
         text = json.dumps(protocol, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -154,6 +164,7 @@ def load_spec(
             env=str(raw.get("env", "CTROCT-Coords-v1")),
             config=raw.get("config"),
             timesteps=timesteps if timesteps is not None else raw.get("timesteps"),
+            env_config=raw.get("env_config"),
         )
         if entry.algo not in ALGOS:
             raise ValueError(f"{where}: agents[{i}]: unknown algo {entry.algo!r}; use {ALGOS}")
@@ -174,13 +185,35 @@ def load_spec(
         conditions=list(data.get("conditions", list(CONDITIONS))),
         servos=list(data.get("servos", ["servo", "servo-tuned"])),
         tolerance_um=data.get("tolerance_um"),
+        eval_config=data.get("eval_config"),
         description=str(data.get("description", "")),
     )
     _check_spec(out, where, {n: SERVOS[n] for n in PLANE_SERVOS})  # the specs' ids are planes
     return out
 
 
+def _check_env_config(value: Any, where: str) -> None:
+    """A spec's env config reference: a calibration scenario, a preset name or a YAML path."""
+    from ctr_oct_env.calibration.transfer import PREFIX, SCENARIOS
+    from ctr_oct_env.envs import EnvConfig
+
+    if value is None:
+        return
+    if not isinstance(value, str):
+        raise ValueError(f"{where}: {value!r}: give a preset name, a YAML path or "
+                         f"'{PREFIX}<scenario>'")  # fmt: skip
+    if value.startswith(PREFIX):
+        if value.removeprefix(PREFIX) not in SCENARIOS:
+            raise ValueError(f"{where}: {value!r}: the calibration scenarios are "
+                             f"{[PREFIX + n for n in SCENARIOS]}")  # fmt: skip
+        return
+    EnvConfig.from_any(value)  # a bad preset or file fails here, naming it
+
+
 def _check_spec(spec: Spec, where: str, servos: dict[str, Any]) -> None:
+    _check_env_config(spec.eval_config, f"{where}: eval_config")
+    for a in spec.agents:
+        _check_env_config(a.env_config, f"{where}: agent {a.name!r}: env_config")
     if not spec.seeds or len(set(spec.seeds)) != len(spec.seeds):
         raise ValueError(f"{where}: seeds must be distinct and at least one, got {spec.seeds}")
     if spec.episodes < 1:
@@ -209,6 +242,8 @@ def runs(spec: Spec) -> list[Run]:
                     agent.algo, agent.env, agent.config, seed=seed, n_timesteps=agent.timesteps
                 )
                 cfg.env_kwargs = {**cfg.env_kwargs, "task": task}
+                if agent.env_config is not None:
+                    cfg.env_kwargs["config"] = resolve_config(agent.env_config)
                 if spec.tolerance_um is not None:
                     cfg.env_kwargs["config"] = _at_tolerance(cfg.env_kwargs.get("config"),
                                                              spec.tolerance_um, agent.name)
@@ -217,7 +252,7 @@ def runs(spec: Spec) -> list[Run]:
                 run_id = f"{agent.name}_{short}_{task}_s{seed}"
                 out.append(
                     Run(run_id, agent.name, task, seed, cfg.to_dict(), spec.episodes,
-                        tuple(spec.conditions), spec.tolerance_um)
+                        tuple(spec.conditions), spec.tolerance_um, spec.eval_config)
                 )  # fmt: skip
     return out
 
@@ -252,6 +287,7 @@ def run_one(run: Run, folder: str) -> dict[str, Any]:
         policies=[str(model)],
         episodes=run.episodes,
         out=out / "heldout",
+        config=resolve_config(run.eval_config),
         task=run.task,
         tolerance_um=run.tolerance_um,
         conditions=run.conditions,
@@ -282,29 +318,33 @@ def run_one(run: Run, folder: str) -> dict[str, Any]:
 
 
 def servo_fingerprint(servo: str, task: str, episodes: int, conditions: Sequence[str],
-                      tolerance_um: float | None = None) -> str:  # fmt: skip
+                      tolerance_um: float | None = None, eval_config: str | None = None) -> str:
     """What makes two servo evaluations the same (short hash)."""
     protocol = [servo, task, episodes, list(conditions)]
-    text = json.dumps(protocol + ([tolerance_um] if tolerance_um is not None else []))
+    protocol += [tolerance_um] if tolerance_um is not None else []
+    protocol += [resolve_config(eval_config)] if eval_config is not None else []
+    text = json.dumps(protocol, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def servo_one(servo: str, task: str, episodes: int, conditions: Sequence[str],
-              tolerance_um: float | None, folder: str) -> dict:  # fmt: skip
+              tolerance_um: float | None, eval_config: str | None, folder: str) -> dict:
     """One servo on one task, held-out seeds, every condition (what a Ray task executes)."""
     from ctr_oct_env.agents.evaluate import evaluate, summary_row
 
     out = Path(folder)
     _, result = evaluate(
-        policies=[servo], episodes=episodes, out=out, task=task, conditions=conditions,
-        tolerance_um=tolerance_um, plots=False, progress=False,
+        policies=[servo], episodes=episodes, out=out, config=resolve_config(eval_config),
+        task=task, conditions=conditions, tolerance_um=tolerance_um, plots=False,
+        progress=False,
     )  # fmt: skip
     record = {
         "id": f"{servo}_{task}",
         "agent": servo,
         "task": task,
         "status": "done",
-        "fingerprint": servo_fingerprint(servo, task, episodes, conditions, tolerance_um),
+        "fingerprint": servo_fingerprint(servo, task, episodes, conditions, tolerance_um,
+                                         eval_config),
         "results": {c: summary_row(result["summary"][c][servo]) for c in conditions},
         "episodes": {c: [o.row() for o in result["results"][c][servo]] for c in conditions},
     }
@@ -370,11 +410,12 @@ def benchmark(
     for servo in spec.servos:
         for task in spec.tasks:
             sid = f"{servo}_{task}"
-            fp = servo_fingerprint(servo, task, spec.episodes, spec.conditions, spec.tolerance_um)
+            fp = servo_fingerprint(servo, task, spec.episodes, spec.conditions, spec.tolerance_um,
+                                   spec.eval_config)  # fmt: skip
             jobs[sid] = (
                 "servo",
                 (servo, task, spec.episodes, tuple(spec.conditions), spec.tolerance_um,
-                 str(out_dir / "servos" / sid)),
+                 spec.eval_config, str(out_dir / "servos" / sid)),
                 fp,
             )  # fmt: skip
     for jid, (_, args, fp) in jobs.items():

@@ -277,7 +277,8 @@ def test_a_failing_run_is_retried_once_then_reported(ray_env, tmp_path) -> None:
 
 
 def test_spec_errors_name_the_bad_value(tmp_path) -> None:
-    assert benchmark.shipped_specs() == ["default", "pixels", "precision", "precision_5um"]
+    assert benchmark.shipped_specs() == ["default", "pixels", "precision", "precision_5um",
+                                         "transfer"]
     spec = benchmark.load_spec("default")
     assert [a.name for a in spec.agents] == ["ppo", "sac"] and spec.seeds == [0, 1, 2, 3, 4]
     assert spec.servos == ["servo", "servo-tuned"] and spec.tasks == ["xy"]
@@ -290,6 +291,9 @@ def test_spec_errors_name_the_bad_value(tmp_path) -> None:
         ({"agents": [{"algo": "ppo"}], "colour": 1}, "unknown keys ['colour']"),
         ({"agents": []}, "no agents"),
         ({"agents": [{"algo": "ppo"}], "tolerance_um": -5}, "tolerance_um must be a positive"),
+        ({"agents": [{"algo": "ppo"}], "eval_config": "calibration:lab"},
+         "the calibration scenarios are ['calibration:bench', 'calibration:calibrated']"),
+        ({"agents": [{"algo": "ppo", "env_config": "nowhere"}]}, "unknown preset 'nowhere'"),
     ]:
         file = tmp_path / "bad.yaml"
         file.write_text(yaml.safe_dump(bad))
@@ -321,6 +325,27 @@ def test_the_precision_spec_trains_and_evaluates_everyone_at_its_tolerance(tmp_p
     finer = benchmark.runs(benchmark.load_spec("precision_5um"))  # its ξ replaces the configs'
     assert {r.config["env_kwargs"]["config"]["task"]["tolerance_um"] for r in finer} == {5}
     assert {r.tolerance_um for r in finer} == {5}
+
+
+def test_the_transfer_spec_trains_on_the_calibrated_simulator_and_evaluates_on_the_bench() -> None:
+    from ctr_oct_env.calibration.transfer import resolve
+    from ctr_oct_env.envs import EnvConfig
+
+    spec = benchmark.load_spec("transfer")
+    assert spec.eval_config == "calibration:bench" and spec.conditions == ["nominal"]
+    runs = benchmark.runs(spec)
+    assert len(runs) == 15 and {r.eval_config for r in runs} == {"calibration:bench"}
+    bench, calibrated = resolve("calibration:bench"), resolve("calibration:calibrated")
+    trained_on = {r.agent: r.config["env_kwargs"].get("config") for r in runs}
+    assert trained_on == {"ppo-nominal": None, "ppo-calibrated": calibrated, "ppo-bench": bench}
+    nominal = EnvConfig()
+    for config in (bench, calibrated):  # another robot and probe than the nominal, same task
+        loaded = EnvConfig.from_any(config)
+        assert loaded.task == nominal.task and loaded.sim.robot != nominal.sim.robot
+        assert loaded.sim.probe is not None
+    plain = benchmark.runs(benchmark.load_spec("default"))[0]  # unchanged without eval_config
+    on_bench = benchmark.Run(**{**plain.__dict__, "eval_config": "calibration:bench"})
+    assert plain.fingerprint() != on_bench.fingerprint()
 
 
 def test_a_finished_run_folder_with_another_config_is_refused(tmp_path) -> None:
