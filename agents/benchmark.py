@@ -194,20 +194,20 @@ def load_spec(
 
 def _check_env_config(value: Any, where: str) -> None:
     """A spec's env config reference: a calibration scenario, a preset name or a YAML path."""
-    from ctr_oct_env.calibration.transfer import PREFIX, SCENARIOS
+    from ctr_oct_env.calibration import transfer
     from ctr_oct_env.envs import EnvConfig
 
     if value is None:
         return
     if not isinstance(value, str):
         raise ValueError(f"{where}: {value!r}: give a preset name, a YAML path or "
-                         f"'{PREFIX}<scenario>'")  # fmt: skip
-    if value.startswith(PREFIX):
-        if value.removeprefix(PREFIX) not in SCENARIOS:
-            raise ValueError(f"{where}: {value!r}: the calibration scenarios are "
-                             f"{[PREFIX + n for n in SCENARIOS]}")  # fmt: skip
-        return
-    EnvConfig.from_any(value)  # a bad preset or file fails here, naming it
+                         f"'{transfer.PREFIX}<scenario>'")  # fmt: skip
+    try:
+        transfer.check(value)
+    except ValueError as err:
+        raise ValueError(f"{where}: {err}") from None
+    if not value.startswith(transfer.PREFIX):
+        EnvConfig.from_any(value)  # a bad preset or file fails here, naming it
 
 
 def _check_spec(spec: Spec, where: str, servos: dict[str, Any]) -> None:

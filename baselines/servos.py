@@ -91,7 +91,7 @@ def make_servo(
     if name not in SERVOS:
         raise ValueError(f"unknown servo {name!r}; choose from {list(SERVOS)}")
     config = env.unwrapped.config if hasattr(env, "unwrapped") else env.get_attr("config")[0]
-    volume = config.sim.volume is not None
+    volume = config.volume
     if volume != (name in VOLUME_SERVOS):
         fits = sorted(VOLUME_SERVOS) if volume else list(PLANE_SERVOS)
         raise ValueError(f"servo {name!r} reads {servo_env(name)} observations, not a "

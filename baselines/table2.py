@@ -25,7 +25,7 @@ from tqdm import tqdm
 
 import ctr_oct_env  # noqa: F401  (registers the envs)
 from ctr_oct_env import evaluation
-from ctr_oct_env.baselines.servos import GAIN_VARIANTS, make_servo
+from ctr_oct_env.baselines.servos import GAIN_VARIANTS, make_servo, servo_env
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import EpisodeRecord, Outcome
 from ctr_oct_env.registration import MAX_EPISODE_STEPS, family
@@ -60,7 +60,7 @@ VOLUME_ROWS: tuple[Row, ...] = tuple(
 )
 PAPER_SERVO = "servo"
 VOLUME_SERVO = "servo3d"
-PLANE_ID, VOLUME_ID = "CTROCT-Coords-v1", "CTROCT3D-Coords-v1"
+PLANE_ID, VOLUME_ID = servo_env(PAPER_SERVO), servo_env(VOLUME_SERVO)  # the ids they read
 MAX_STEPS = 600  # λ = 0.01 needs a few hundred iterations from a 1 mm start
 # The volume's rows (λ ≥ 0.1) end in a few tens of iterations: they run at the ids' own limit
 VOLUME_MAX_STEPS = MAX_EPISODE_STEPS
@@ -68,10 +68,11 @@ VOLUME_MAX_STEPS = MAX_EPISODE_STEPS
 
 def rows_of(env_id: str) -> tuple[Row, ...]:
     """The protocol's rows on ``env_id``'s family: the paper's in the plane, the volume's."""
-    return VOLUME_ROWS if _volume(env_id) else PAPER_ROWS
+    return VOLUME_ROWS if is_volume(env_id) else PAPER_ROWS
 
 
-def _volume(env_id: str) -> bool:
+def is_volume(env_id: str) -> bool:
+    """Whether Table II on ``env_id`` runs the volume's rows (ValueError: not a Coords id)."""
     if family(env_id) not in (family(PLANE_ID), family(VOLUME_ID)):
         raise ValueError(f"Table II runs on a Coords id ({PLANE_ID} or {VOLUME_ID}), not "
                          f"{env_id!r}")  # fmt: skip
@@ -80,13 +81,13 @@ def _volume(env_id: str) -> bool:
 
 def max_steps(env_id: str) -> int:
     """The rows' time limit on ``env_id``'s family (iterations)."""
-    return VOLUME_MAX_STEPS if _volume(env_id) else MAX_STEPS
+    return VOLUME_MAX_STEPS if is_volume(env_id) else MAX_STEPS
 
 
 def make_env(row: Row, render: bool = False, config: Any = None, env_id: str = PLANE_ID
              ) -> gym.Env:
     """The Coords env (plane or volume) of one row: its task and ξ as the success tolerance."""
-    base = EnvConfig.of_family(config, volume=_volume(env_id))
+    base = EnvConfig.of_family(config, volume=is_volume(env_id))
     cfg = base.replace(
         task=base.task.replace(
             task=row.task,
@@ -217,7 +218,7 @@ def run_table2(
     default ``servo3d``). ``say`` (the command line: a line on stderr) is told when the kernels
     compile (a first run).
     """
-    volume = _volume(env_id)
+    volume = is_volume(env_id)
     fits = [VOLUME_SERVO] if volume else list(GAIN_VARIANTS)  # the servos at a row's λ
     servos = tuple(servos) if servos else ((VOLUME_SERVO,) if volume else GAIN_VARIANTS)
     unknown = [s for s in servos if s not in fits]
@@ -266,8 +267,11 @@ def run_table2(
     return table, {"results": results, "figures": figures, "outcomes": outcomes}
 
 
-def headline(results: list[tuple[Row, str, dict[str, Any]]], servo: str = PAPER_SERVO) -> str:
-    """One sentence of counts: how many episodes of ``servo`` succeeded over all rows."""
+def headline(results: list[tuple[Row, str, dict[str, Any]]], servo: str | None = None) -> str:
+    """One sentence of counts: how many episodes of ``servo`` succeeded over all rows (None: the
+    paper's servo, or ``servo3d`` on the volume's rows)."""
+    if servo is None:
+        servo = VOLUME_SERVO if results and results[0][0].task == "xyz" else PAPER_SERVO
     mine = [a for _, s, a in results if s == servo]
     total = sum(a["episodes"] for a in mine)
     ok = sum(round(a["success_rate"].value * a["episodes"]) for a in mine)

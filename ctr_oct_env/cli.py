@@ -168,19 +168,18 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
 def _servo(args: argparse.Namespace) -> int:
     if not args.table2:
         raise ValueError("nothing to do: pass --table2 (the paper's Table II protocol)")
-    from ctr_oct_env.baselines.table2 import PAPER_SERVO, VOLUME_SERVO, headline, run_table2
-    env_id = args.env
-    volume = env_id.startswith("CTROCT3D-")
-    if volume and args.publish:
-        raise ValueError(f"--publish: the volume's rows ({env_id}) are published by "
+    from ctr_oct_env.baselines.table2 import headline, is_volume, run_table2
+
+    if is_volume(args.env) and args.publish:
+        raise ValueError(f"--publish: the volume's rows ({args.env}) are published by "
                          "ctr-oct bench servo3d --publish")  # fmt: skip
     table, result = run_table2(
         args.out, episodes=args.episodes, seed=args.seed, servos=args.servos or None,
         config=args.config, say=lambda line: print(line, file=sys.stderr, flush=True),
-        env_id=env_id,
+        env_id=args.env,
     )  # fmt: skip
     print(table)
-    print(headline(result["results"], VOLUME_SERVO if volume else PAPER_SERVO))
+    print(headline(result["results"]))
     print(f"report written to {args.out}/")
     if args.publish:
         _publish_table2(args, result)

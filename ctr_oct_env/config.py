@@ -115,7 +115,12 @@ class StrictModel(BaseModel):
     @classmethod
     def from_preset(cls: type[M], name: str) -> M:
         """A shipped preset by name (``configs/<kind>_<name>.yaml``, installed as package data)."""
-        kind = cls.preset_kind
+        return cls(**cls._preset_mapping(name))
+
+    @classmethod
+    def _preset_mapping(cls, name: str, kind: str | None = None) -> dict[str, Any]:
+        """The mapping of the shipped preset ``<kind>_<name>.yaml`` (``kind``: the class's)."""
+        kind = kind or cls.preset_kind
         names = preset_names(kind) if kind else []
         if name not in names:
             listed = ", ".join(names) if names else "none"
@@ -123,26 +128,34 @@ class StrictModel(BaseModel):
                 f"{cls.__name__}: unknown preset {name!r} (presets: {listed}); "
                 "or pass a path to a YAML file"
             )
-        return cls(**_mapping(preset_text(f"{kind}_{name}.yaml"), f"preset {name!r}"))
+        return _mapping(preset_text(f"{kind}_{name}.yaml"), f"preset {name!r}")
 
     @classmethod
-    def from_any(cls: type[M], value: M | Mapping[str, Any] | str | Path | None) -> M:
-        """Accept an instance, a mapping of overrides, a preset name, a YAML path, or None.
+    def mapping_of(cls, value: Mapping[str, Any] | str | Path | None,
+                   kind: str | None = None) -> dict[str, Any]:
+        """The overrides a config is built from: a mapping, a preset name (of ``kind``, default
+        the class's presets), a YAML path, or None (no overrides).
 
         A string is a path if it has a ``/`` or ends in ``.yaml``/``.yml``, else a preset name.
         """
         if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value
+            return {}
         if isinstance(value, (str, Path)):
-            return cls.from_yaml(value) if _is_path(value) else cls.from_preset(str(value))
+            return load_yaml(value) if _is_path(value) else cls._preset_mapping(str(value), kind)
         if isinstance(value, Mapping):
-            return cls(**dict(value))
+            return dict(value)
         raise ConfigError(
             f"{cls.__name__}: expected a mapping, a preset name, a YAML path or a "
             f"{cls.__name__}, got {type(value).__name__}"
         )
+
+    @classmethod
+    def from_any(cls: type[M], value: M | Mapping[str, Any] | str | Path | None) -> M:
+        """Accept an instance, or what :meth:`mapping_of` reads (a mapping of overrides, a preset
+        name, a YAML path, or None)."""
+        if isinstance(value, cls):
+            return value
+        return cls(**cls.mapping_of(value))
 
     def replace(self: M, **changes: Any) -> M:
         """A validated copy with ``changes`` applied (nested models may be given as dicts)."""

@@ -45,6 +45,7 @@ __all__ = [
     "inputs_of",
     "paper_inputs",
     "tip_jacobian",
+    "volume_inputs",
 ]
 
 MAX_TUBES = 4  # robots of 1 to 4 tubes (RobotConfig); inputs are named per tube
@@ -77,6 +78,16 @@ def paper_inputs(n_tubes: int) -> tuple[str, str]:
     return (f"alpha{n_tubes}", f"rho{n_tubes - 1}{n_tubes}")
 
 
+def volume_inputs(n_tubes: int) -> tuple[str, str, str]:
+    """The volume task's default inputs on an n-tube robot: the outer rotation and the two
+    innermost translations (α1, ρ2, ρ3 on three tubes: ``ctr-oct bench jointsets``'s choice for
+    the prototype; on 2 and 4 tubes the same pattern, not a study of those robots)."""
+    if not 2 <= n_tubes <= MAX_TUBES:
+        raise ValueError(f"a volume's task needs three inputs: 2 to {MAX_TUBES} tubes, got "
+                         f"{n_tubes}")  # fmt: skip
+    return ("alpha1", f"rho{n_tubes - 1}", f"rho{n_tubes}")
+
+
 INPUTS: tuple[str, ...] = inputs_of(3)  # the prototype's (Table I: three tubes)
 PAPER_INPUTS: tuple[str, ...] = paper_inputs(3)  # Baran et al. Sec. IV: α3, ρ2 = ρ3
 # An input is read back (JointSet.u) from the last joint it moves (ρ23: ρ3, the innermost stage).
@@ -86,8 +97,8 @@ FD_STEP = {"rad": 1e-3, "m": 10e-6}
 # Largest action increment an input may be given (a step beyond them outruns the tracker's search
 # window by far; they were the 2-D config's bounds before the joint set owned the scaling).
 MAX_STEP = {"rad": 0.5, "m": 2e-3}
-_SYMBOLS = {n: ("ρ" if len(n) == 5 else n.replace("alpha", "α").replace("rho", "ρ"))
-            for n in _COLUMNS}  # a coupled pair is written ρ (ρ2 = ρ3)  # fmt: skip
+_SYMBOLS = {n: ("ρ" if len(c) == 2 else n.replace("alpha", "α").replace("rho", "ρ"))
+            for n, c in _COLUMNS.items()}  # a coupled pair is written ρ (ρ2 = ρ3)  # fmt: skip
 
 
 def is_rotary(name: str) -> bool:
@@ -105,7 +116,7 @@ class JointSetConfig(StrictModel):
     """
 
     inputs: tuple[InputName, ...] = Field(
-        ("alpha1", "rho2", "rho3"), min_length=1, max_length=6,
+        volume_inputs(3), min_length=1, max_length=2 * MAX_TUBES,
         description="actuated inputs, each moving its joints from home (rad or m)",
     )
     step: tuple[float, ...] | None = Field(

@@ -19,21 +19,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ctr_oct_env.baselines.table2 import VOLUME_ID, VOLUME_ROWS, VOLUME_SERVO
+from ctr_oct_env.baselines.table2 import VOLUME_ID, VOLUME_ROWS, VOLUME_SERVO, Row
 from ctr_oct_env.baselines.table2 import run_row as table2_row
 from ctr_oct_env.evaluation import EpisodeRecord
 from ctr_oct_env.seeds import HELD_OUT_SEED
 from ctr_oct_env.stats import estimate
 
-ROWS = tuple((row.gain, row.tolerance_um) for row in VOLUME_ROWS)  # Table II's volume rows
 
-
-def run_row(gain: float, tolerance_um: float, episodes: int, seed0: int = HELD_OUT_SEED
-            ) -> list[EpisodeRecord | None]:
-    """Episodes of the servo at (λ, ξ): Table II's row on the volume id
+def run_row(row: Row, episodes: int, seed0: int = HELD_OUT_SEED) -> list[EpisodeRecord | None]:
+    """Episodes of the servo on one of Table II's volume rows
     (:func:`ctr_oct_env.baselines.table2.run_row`, the one episode loop); one record each
     (None: the episode raised, counted as a failure)."""
-    row = next(r for r in VOLUME_ROWS if (r.gain, r.tolerance_um) == (gain, tolerance_um))
     seeds = list(range(seed0, seed0 + episodes))
     return [o.record for o in table2_row(row, VOLUME_SERVO, seeds, env_id=VOLUME_ID)]
 
@@ -54,7 +50,8 @@ def _summary(records: list[EpisodeRecord | None]) -> dict[str, object]:
 def measure(quick: bool = False) -> dict[str, object]:
     episodes = 6 if quick else 50
     return {"episodes": episodes,
-            "rows": {f"{g}/{x:g}": _summary(run_row(g, x, episodes)) for g, x in ROWS}}
+            "rows": {f"{r.gain}/{r.tolerance_um:g}": _summary(run_row(r, episodes))
+                     for r in VOLUME_ROWS}}
 
 
 HEADER = ("λ", "ξ µm", "success %", "iterations to success (median)", "bench time to success s",

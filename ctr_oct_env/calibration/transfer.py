@@ -21,11 +21,21 @@ from typing import Any
 from ctr_oct_env.calibration.fit import fit_log
 from ctr_oct_env.calibration.simulate import perturbed_config, simulate_log
 
-__all__ = ["FIT_ROWS", "LOG_ROWS", "LOG_SEED", "PREFIX", "SCENARIOS", "resolve", "scenario_config"]
+__all__ = ["FIT_ROWS", "LOG_ROWS", "LOG_SEED", "PREFIX", "SCENARIOS", "check", "resolve",
+           "scenario_config"]
 
 PREFIX = "calibration:"
 SCENARIOS = ("bench", "calibrated")
 LOG_ROWS, FIT_ROWS, LOG_SEED = 400, 300, 1  # ctr-oct bench calibration's "perturbed" log
+
+
+def check(config: Any) -> None:
+    """Refuse a ``"calibration:<scenario>"`` reference to no scenario (without computing it)."""
+    unknown = isinstance(config, str) and config.startswith(PREFIX) and (
+        config.removeprefix(PREFIX) not in SCENARIOS)
+    if unknown:
+        raise ValueError(f"{config!r}: the calibration scenarios are "
+                         f"{[PREFIX + n for n in SCENARIOS]}")  # fmt: skip
 
 
 @cache
@@ -33,8 +43,7 @@ def scenario_config(name: str) -> dict[str, Any]:
     """The env config (a JSON-able mapping) of the scenario ``name`` (see the module doc)."""
     from ctr_oct_env.envs.config import EnvConfig
 
-    if name not in SCENARIOS:
-        raise ValueError(f"unknown calibration scenario {name!r}; choose from {list(SCENARIOS)}")
+    check(PREFIX + name)
     prior = EnvConfig()
     truth = perturbed_config(prior.sim)
     if name == "bench":

@@ -4,21 +4,12 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Annotated, Any, ClassVar
 
 from pydantic import Field, model_validator
 
-from ctr_oct_env.config import (
-    ConfigError,
-    StrictModel,
-    _is_path,
-    _mapping,
-    load_yaml,
-    preset_names,
-    preset_text,
-)
-from ctr_oct_env.joints import JointSetConfig, paper_inputs
+from ctr_oct_env.config import ConfigError, StrictModel
+from ctr_oct_env.joints import JointSetConfig, paper_inputs, volume_inputs
 from ctr_oct_env.kinematics import RobotConfig
 from ctr_oct_env.randomization import RandomizationConfig
 from ctr_oct_env.simulator import SimConfig
@@ -80,20 +71,11 @@ class EnvConfig(StrictModel):
         """``value`` as :meth:`from_any` reads it, for a plane id or (``volume``) a volume id:
         None, a mapping and a preset name take the family's defaults (a volume's presets are
         ``configs/env3d_<name>.yaml``); a config of the other family is refused."""
-        if isinstance(value, str) and not _is_path(value) and volume:
-            names = preset_names("env3d")
-            if value not in names:
-                raise ConfigError(f"EnvConfig: unknown volume preset {value!r} (presets: "
-                                  f"{', '.join(names)}); or pass a path to a YAML file")
-            value = _mapping(preset_text(f"env3d_{value}.yaml"), f"preset {value!r}")
-        elif isinstance(value, (str, Path)) and _is_path(value):
-            value = load_yaml(value)
-        if value is None or isinstance(value, Mapping):
-            data = dict(value or {})
-            if volume:
-                data = _as_volume(data)
-            value = cls(**data)
-        config = cls.from_any(value)
+        if isinstance(value, EnvConfig):
+            config = value
+        else:
+            data = cls.mapping_of(value, "env3d" if volume else None)
+            config = cls(**(_as_volume(data) if volume else data))
         if config.volume != volume:
             family = "a volume (CTROCT3D-*)" if config.volume else "a plane (CTROCT-*)"
             raise ConfigError(f"EnvConfig: this id needs {'a volume' if volume else 'a plane'}"
@@ -217,15 +199,6 @@ def _paper_joints(data: dict[str, Any], n_tubes: int) -> dict[str, Any]:
     joints.setdefault("inputs", paper_inputs(n_tubes))
     joints.setdefault("step", PAPER_STEP)
     return joints
-
-
-def volume_inputs(n_tubes: int) -> tuple[str, ...]:
-    """A volume's default inputs on an n-tube robot: the outer rotation and the two innermost
-    translations (α1, ρ2, ρ3 on three tubes: ``ctr-oct bench jointsets``'s choice for the
-    prototype; on 2 and 4 tubes the same pattern, not a study of those robots)."""
-    if n_tubes < 2:
-        raise ValueError(f"a volume's task needs three inputs: 2 to 4 tubes, got {n_tubes}")
-    return ("alpha1", f"rho{n_tubes - 1}", f"rho{n_tubes}")
 
 
 def _volume_joints(joints: Any, n_tubes: int) -> Any:
