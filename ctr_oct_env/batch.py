@@ -68,7 +68,7 @@ class Stages(NamedTuple):
 class Robots(NamedTuple):
     """The kinematics of every env (``batch_arrays`` of the kinematics model).
 
-    ``robot[i]`` is (7, n): β_home, ℓ, straight lengths, κ, EI, GJ, outer radii (SI);
+    ``robot[i]`` is (8, n): β_home, ℓ, straight lengths, κ, EI, GJ, outer radii, α_home (SI);
     ``solver[i]`` the compliant model's n_nodes, tolerance, max Newton iterations, trust radius,
     min substep and max shots; ``model`` (N,) COMPLIANT or RIGID; ``rigid_spacing`` and
     ``fiber_length`` (N,) m.
@@ -166,7 +166,7 @@ def _physics_py(active, targets, noise,
         if model[i] == COMPLIANT:
             sv = solver[i]
             st, dn, sh, cd, _, alpha, beta, _, _ = solve_warm(
-                q, r[0], r[1], r[2], r[3], r[4], r[5], int(sv[0]), sv[1], int(sv[2]), sv[3],
+                q, r[0], r[7], r[1], r[2], r[3], r[4], r[5], int(sv[0]), sv[1], int(sv[2]), sv[3],
                 sv[4], int(sv[5]), warm_q[i], warm_c[i], has_warm[i])
             status[i], done[i], shots[i], cold[i] = st, dn, sh, cd
             if st != OK:
@@ -178,7 +178,7 @@ def _physics_py(active, targets, noise,
             alpha = np.empty(n)
             beta = np.empty(n)
             for t in range(n):
-                alpha[t] = q[2 * t]
+                alpha[t] = r[7, t] + q[2 * t]
                 beta[t] = r[0, t] + q[2 * t + 1]
             _, pos, frames, rad = _rigid_backbone(alpha, beta, r[1], r[2], r[3], r[4], r[6],
                                                   rigid_spacing[i])

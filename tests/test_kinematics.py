@@ -118,6 +118,28 @@ def test_rotating_all_tubes_rotates_the_backbone_about_z(name: str) -> None:
     np.testing.assert_allclose(bb_rot.twist_tip_rad, bb.twist_tip_rad, atol=1e-10)
 
 
+@pytest.mark.parametrize("name", ["rigid", "compliant"])
+def test_home_angles_turn_the_tubes_as_their_joints_would(name: str) -> None:
+    """A tube mounted at α_home in its collet is the tube at joint α_home + α."""
+    home = (0.04, -0.03, 0.05)
+    turned = ROBOT.replace(home_angle_rad=home)
+    q = ROBOT.q_from_task(0.8, 0.005)
+    q_turned = q.copy()
+    q_turned[0::2] += home
+    bb = make_kinematics(name, turned).solve(q)
+    ref = make_kinematics(name, ROBOT).solve(q_turned)
+    np.testing.assert_allclose(bb.positions_m, ref.positions_m, atol=1e-12)
+    np.testing.assert_allclose(bb.rotations, ref.rotations, atol=1e-10)
+    moved = np.linalg.norm(bb.tip_position_m - make_kinematics(name, ROBOT).solve(q).tip_position_m)
+    assert moved > 1e-4  # the offsets matter: the tip moved by more than 100 µm
+
+
+@pytest.mark.parametrize("bad", [(0.1, 0.2), (0.0, float("nan"), 0.0)])
+def test_home_angles_need_one_finite_angle_per_tube(bad: tuple[float, ...]) -> None:
+    with pytest.raises(ValueError, match="home_angle_rad must be 3 finite angles"):
+        RobotConfig(home_angle_rad=bad)
+
+
 def _gaps_um(model: CompliantKinematics, rigid: RigidKinematics) -> np.ndarray:
     gaps = []
     for a3, rho in TASK_POINTS:

@@ -18,6 +18,7 @@ CONFIGS = {
     "randomized": "randomized",
     "latency": {"latency_frames": 2},
     "rigid": "rigid",
+    "home_angles": {"sim": {"robot": {"home_angle_rad": [0.03, -0.04, 0.05]}}},
 }
 
 

@@ -90,7 +90,9 @@ def parameters(prior: SimConfig) -> list[Parameter]:
     non-zero straight transmission (σ 50 mm: Table I's ±50 mm), one Poisson ratio ν for all
     tubes (it sets the torsional/bending stiffness ratio GJ/EI = 1/(1 + ν) of a tube; σ 0.05, an
     assumption around NiTi's 0.33), each tube's home tip arc length (the home configuration's
-    offset of its linear stage; σ 0.5 mm, an assumption for a homing reference). Probe: the
+    offset of its linear stage; σ 0.5 mm, an assumption for a homing reference), each tube's
+    home angle (the angle of its precurvature plane at its rotary stage's zero, the rotary
+    offset; σ 0.03 rad ≈ 1.7°, an assumption for a tube clamped in its collet by eye). Probe: the
     origin's shift along the prior's B-scan axes x̂, ŷ, ẑ (σ 200 µm, an assumption for an
     operator's alignment) and a rotation vector in the B-scan frame (σ 0.03 rad ≈ 1.7°, an
     assumption). Stages: linear backlash (σ 20 µm) and rotary hysteresis (σ 0.1°), assumptions
@@ -112,6 +114,9 @@ def parameters(prior: SimConfig) -> list[Parameter]:
     for i, s in enumerate(robot.home_tip_s_m):
         out.append(Parameter(f"home_tip{i + 1}", s, 0.5e-3, unit="mm", scale=1e3,
                              what=f"tube {i + 1} tip arc length at home"))  # fmt: skip
+    for i, a in enumerate(robot.alpha_home_rad):
+        out.append(Parameter(f"home_angle{i + 1}", float(a), 0.03, unit="mrad", scale=1e3,
+                             what=f"tube {i + 1} precurvature angle at its stage's zero"))
     for ax in "xyz":
         out.append(Parameter(f"probe_d{ax}", 0.0, 200e-6, unit="µm", scale=1e6, group="probe",
                              what=f"probe origin shift along the B-scan {ax}̂"))  # fmt: skip
@@ -157,7 +162,8 @@ class TipModel:
                 ch["straight_length_m"] = v[f"transmission{i + 1}"]
             tubes.append(tube.replace(**ch))
         home = tuple(v[f"home_tip{i + 1}"] for i in range(robot.n_tubes))
-        robot = robot.replace(tubes=tuple(tubes), home_tip_s_m=home)
+        angles = tuple(v[f"home_angle{i + 1}"] for i in range(robot.n_tubes))
+        robot = robot.replace(tubes=tuple(tubes), home_tip_s_m=home, home_angle_rad=angles)
         act = self.prior.actuators.replace(linear_backlash_m=v["backlash"], backlash=True,
                                            rotary_hysteresis_rad=v["hysteresis"],
                                            hysteresis=True)  # fmt: skip
@@ -354,9 +360,13 @@ def fit_log(
     ``n_fit`` None fits every row; otherwise the usable rows after it are the held-out test.
     ``loss`` and ``f_scale_um`` (µm, the residual size where the robust loss starts to bend)
     go to ``scipy.optimize.least_squares``. Raises ValueError for a log with too few usable
-    rows to fit the parameters.
+    rows to fit the parameters, or a log of another number of tubes than the prior's robot.
     """
     t0 = time.perf_counter()
+    if log.n_tubes != prior.robot.n_tubes:
+        raise ValueError(f"{log.source}: a log of a {log.n_tubes}-tube robot, the prior's robot "
+                         f"has {prior.robot.n_tubes} tubes: calibrate with a prior of that "
+                         "robot (--config, sim.robot)")  # fmt: skip
     n = len(log)
     n_fit = n if n_fit is None else min(int(n_fit), n)
     usable = log.usable

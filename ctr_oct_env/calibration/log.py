@@ -8,12 +8,16 @@ columns):
 - the **bench log** (``FORMAT_NAME``, version ``FORMAT_VERSION``): what
   :func:`write_bench_log` writes; a ``#`` header naming the format, its version, the units and
   the pixel pitch, then one row per iteration;
-- a **plain CSV**: joint columns (all six ``alpha1_rad, rho1_m, …, rho3_m`` or the paper's two
-  task joints ``alpha3_rad, rho_m``) and the measured tip as ``x_um, y_um`` or ``x_px, y_px``,
-  optionally ``lost``;
+- a **plain CSV**: joint columns (every joint of the robot's n tubes, ``alpha1_rad, rho1_m, …,
+  alpha<n>_rad, rho<n>_m``, or the paper's two task joints ``alpha<n>_rad, rho_m``: the
+  innermost rotation and the two innermost stages' translation) and the measured tip as
+  ``x_um, y_um`` or ``x_px, y_px``, optionally ``lost``;
 - the **bridge iteration log** of ``ctr-oct bridge run --log``: each row's tip was measured at
   the joints the *previous* row commanded, so its first row (the start pose is not in it) and
-  rows without a previous command are dropped.
+  rows without a previous command are dropped (the bridge drives the paper's three tubes).
+
+The number of tubes (1 to 4) is the log's: the bench log's ``cmd_alpha<i>_rad`` columns and a
+plain CSV's joint columns say it; a fit refuses a log of another robot than its prior's.
 
 Image coordinates: x is the column, y the row (px, pixel centres at integers); µm are px × the
 pixel pitch, measured from the centre of pixel (0, 0) (the tracker's convention,
@@ -30,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ctr_oct_env.joints import MAX_TUBES
+
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
@@ -37,15 +43,28 @@ __all__ = [
     "CalibrationLog",
     "LogError",
     "from_bridge_records",
+    "joint_columns",
     "read_log",
+    "task_columns",
     "write_bench_log",
 ]
 
 FORMAT_NAME = "ctr-oct bench log"
 FORMAT_VERSION = 1
-# [α1, ρ1, α2, ρ2, α3, ρ3] (rad, m), the order of q (docs/ARCHITECTURE.md).
-JOINT_COLUMNS = ("alpha1_rad", "rho1_m", "alpha2_rad", "rho2_m", "alpha3_rad", "rho3_m")
-TASK_COLUMNS = ("alpha3_rad", "rho_m")  # the paper's task joints, ρ2 = ρ3 = ρ
+
+
+def joint_columns(n_tubes: int) -> tuple[str, ...]:
+    """[α1, ρ1, …, αn, ρn] (rad, m): the order of q (docs/ARCHITECTURE.md)."""
+    return tuple(c for i in range(1, n_tubes + 1) for c in (f"alpha{i}_rad", f"rho{i}_m"))
+
+
+def task_columns(n_tubes: int) -> tuple[str, str]:
+    """The paper's task joints on n tubes: the innermost angle and ρ = ρ<n−1> = ρ<n>."""
+    return (f"alpha{n_tubes}_rad", "rho_m")
+
+
+JOINT_COLUMNS = joint_columns(3)  # the prototype's (Table I: three tubes)
+TASK_COLUMNS = task_columns(3)  # the paper's task joints, ρ2 = ρ3 = ρ
 _TRUE = {"1", "true", "yes", "y", "t"}
 _FALSE = {"0", "false", "no", "n", "f", ""}
 
@@ -58,8 +77,8 @@ class LogError(ValueError):
 class CalibrationLog:
     """Control iterations in the order they ran (N rows).
 
-    ``q_commanded`` (N, 6) rad / m: the joints commanded (after the velocity and joint limits);
-    ``q_measured`` (N, 6): what the stages reported (NaN where the log has none);
+    ``q_commanded`` (N, 2n) rad / m for n tubes: the joints commanded (after the velocity and
+    joint limits); ``q_measured`` (N, 2n): what the stages reported (NaN where the log has none);
     ``tip_px`` (N, 2): the tracked tip (x column, y row) px; ``lost`` (N,) bool: the tracker had
     lost the tip (its position is then not a measurement); ``t_s`` (N,) s since the first row
     (NaN where unknown); ``score`` (N,) the tracker's NCC peak (NaN where unknown);
@@ -78,13 +97,17 @@ class CalibrationLog:
     meta: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.q_commanded = np.asarray(self.q_commanded, dtype=np.float64).reshape(-1, 6)
-        n = self.q_commanded.shape[0]
+        q = np.asarray(self.q_commanded, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] % 2 or not 2 <= q.shape[1] <= 2 * MAX_TUBES:
+            raise LogError(f"{self.source}: q_commanded has shape {q.shape}; it must be (N, 2n) "
+                           f"for a robot of n = 1 to {MAX_TUBES} tubes")  # fmt: skip
+        self.q_commanded = q
+        n = q.shape[0]
         self.tip_px = np.asarray(self.tip_px, dtype=np.float64).reshape(n, 2)
         self.lost = np.asarray(self.lost, dtype=bool).reshape(n)
-        nan6, nan1 = np.full((n, 6), np.nan), np.full(n, np.nan)
-        self.q_measured = nan6 if self.q_measured is None else np.asarray(
-            self.q_measured, dtype=np.float64).reshape(n, 6)  # fmt: skip
+        nan_q, nan1 = np.full(q.shape, np.nan), np.full(n, np.nan)
+        self.q_measured = nan_q if self.q_measured is None else np.asarray(
+            self.q_measured, dtype=np.float64).reshape(q.shape)  # fmt: skip
         self.t_s = nan1 if self.t_s is None else np.asarray(self.t_s, np.float64).reshape(n)
         self.score = nan1.copy() if self.score is None else np.asarray(
             self.score, np.float64).reshape(n)  # fmt: skip
@@ -93,6 +116,11 @@ class CalibrationLog:
 
     def __len__(self) -> int:
         return int(self.q_commanded.shape[0])
+
+    @property
+    def n_tubes(self) -> int:
+        """The logged robot's number of tubes (q has 2 joints per tube)."""
+        return int(self.q_commanded.shape[1] // 2)
 
     @property
     def tip_um(self) -> np.ndarray:
@@ -113,9 +141,10 @@ class CalibrationLog:
 
 
 # ---- writing --------------------------------------------------------------------------------
-def _bench_columns(with_truth: bool) -> list[str]:
+def _bench_columns(with_truth: bool, n_tubes: int) -> list[str]:
     cols = ["iteration", "t_s"]
-    cols += [f"cmd_{c}" for c in JOINT_COLUMNS] + [f"meas_{c}" for c in JOINT_COLUMNS]
+    joints = joint_columns(n_tubes)
+    cols += [f"cmd_{c}" for c in joints] + [f"meas_{c}" for c in joints]
     cols += ["tip_x_px", "tip_y_px", "tip_x_um", "tip_y_um", "score", "lost"]
     return cols + (["true_tip_x_px", "true_tip_y_px"] if with_truth else [])
 
@@ -136,7 +165,7 @@ def write_bench_log(path: str | Path, log: CalibrationLog, note: str = "") -> Pa
         if note:
             f.write(f"# note: {note}\n")
         w = csv.writer(f)
-        w.writerow(_bench_columns(truth))
+        w.writerow(_bench_columns(truth, log.n_tubes))
         um = log.tip_um
         for i in range(len(log)):
             row: list[object] = [i, _num(log.t_s[i])]
@@ -186,7 +215,7 @@ def read_log(path: str | Path, pixel_size_um: Sequence[float]) -> CalibrationLog
     if not rows:
         raise LogError(f"{path}: empty log (a header row {header} but no data rows)")
     pitch = (float(pixel_size_um[0]), float(pixel_size_um[1]))
-    if "cmd_alpha3_rad" in header:
+    if "cmd_alpha1_rad" in header:
         log = _read_bench(path, header, rows, meta, pitch)
     elif "tracked_x_px" in header:
         log = _read_bridge(path, header, rows, pitch)
@@ -252,10 +281,11 @@ def _read_bench(path: Path, header: list[str], rows: list[dict[str, str]],
         if len(stated) != 2 or not np.allclose(stated, pitch, rtol=1e-6):
             raise LogError(f"{path}: the log's pixel_size_um {stated} differs from the "
                            f"config's {pitch}: calibrate with the imaging config of that bench")
-    cmd = [f"cmd_{c}" for c in JOINT_COLUMNS]
+    joints = joint_columns(_tube_count(header, "cmd_alpha{}_rad"))
+    cmd = [f"cmd_{c}" for c in joints]
     _require(path, header, [*cmd, "lost"], FORMAT_NAME)
     q = np.stack([_column(path, rows, c) for c in cmd], axis=1)
-    meas = [f"meas_{c}" for c in JOINT_COLUMNS]
+    meas = [f"meas_{c}" for c in joints]
     qm = (np.stack([_column(path, rows, c, blank_ok=True) for c in meas], axis=1)
           if all(c in header for c in meas) else None)  # fmt: skip
     lost = _flags(path, rows, "lost")
@@ -289,19 +319,25 @@ def _tip(path: Path, header: list[str], rows: list[dict[str, str]], pitch: tuple
     return out
 
 
+def _tube_count(header: list[str], pattern: str) -> int:
+    """The most tubes i (1 to 4) whose column ``pattern.format(i)`` the header has (0: none)."""
+    return max([i for i in range(1, MAX_TUBES + 1) if pattern.format(i) in header], default=0)
+
+
 def _read_plain(path: Path, header: list[str], rows: list[dict[str, str]],
                 pitch: tuple[float, float]) -> CalibrationLog:
-    if all(c in header for c in JOINT_COLUMNS):
-        q = np.stack([_column(path, rows, c) for c in JOINT_COLUMNS], axis=1)
-    elif all(c in header for c in TASK_COLUMNS):
-        a3, rho = (_column(path, rows, c) for c in TASK_COLUMNS)
-        q = np.zeros((len(rows), 6))
-        q[:, 4], q[:, 3], q[:, 5] = a3, rho, rho
+    n = _tube_count(header, "alpha{}_rad")
+    if n and all(c in header for c in joint_columns(n)):
+        q = np.stack([_column(path, rows, c) for c in joint_columns(n)], axis=1)
+    elif n >= 2 and "rho_m" in header and _tube_count(header, "rho{}_m") == 0:
+        a, rho = (_column(path, rows, c) for c in task_columns(n))
+        q = np.zeros((len(rows), 2 * n))
+        q[:, 2 * n - 2], q[:, 2 * n - 3], q[:, 2 * n - 1] = a, rho, rho
     else:
-        missing = [c for c in TASK_COLUMNS if c not in header]
-        raise LogError(f"{path}: missing joint column(s) {missing}: a plain log needs "
-                       f"{list(JOINT_COLUMNS)} or {list(TASK_COLUMNS)} (columns found: "
-                       f"{header}; formats: docs/calibration.md)")
+        raise LogError(f"{path}: no joint columns of a robot: a plain log needs every joint "
+                       f"of its n tubes ({list(JOINT_COLUMNS)} for three) or the paper's task "
+                       f"joints ({list(TASK_COLUMNS)} for three, alpha<n>_rad for n) (columns "
+                       f"found: {header}; formats: docs/calibration.md)")
     lost = _flags(path, rows, "lost") if "lost" in header else np.zeros(len(rows), bool)
     tip = _tip(path, header, rows, pitch, ("x_px", "y_px"), ("x_um", "y_um"), lost)
     return CalibrationLog(q, tip, lost, pitch)

@@ -2,11 +2,11 @@
 
 :func:`perturbed_config` makes the "unknown bench": precurvatures and transmission lengths
 perturbed beyond the env's domain randomization (:mod:`ctr_oct_env.randomization`: κ ±5 %,
-transmissions ±50 mm), home offsets, a shifted and tilted probe and more stage play.
-:func:`simulate_log` drives it with a seeded random walk of the paper's two task joints
-(α3, ρ2 = ρ3 = ρ) and records what a bench would: the commanded and the stages' joints, the
-NCC tracker's tip and lost flag, plus the true tip (simulated logs only). Lost frames and
-outliers can be injected on top of the tracker's own.
+transmissions ±50 mm), home offsets (linear and rotary), a shifted and tilted probe and more
+stage play. :func:`simulate_log` drives it with a seeded random walk of the paper's two task
+joints (α3, ρ2 = ρ3 = ρ; on n tubes the innermost angle and pair) and records what a bench
+would: the commanded and the stages' joints, the NCC tracker's tip and lost flag, plus the true
+tip (simulated logs only). Lost frames and outliers can be injected on top of the tracker's own.
 """
 
 from __future__ import annotations
@@ -21,14 +21,24 @@ from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.oct import ProbePose
 from ctr_oct_env.simulator import SimConfig, Simulator, default_probe
 
-__all__ = ["perturbed_config", "simulate_log"]
+__all__ = ["PER_TUBE", "perturbed_config", "simulate_log"]
+
+# The unknown bench's per-tube changes for up to four tubes (outermost first); a robot of n tubes
+# takes the first n (three: the published bench of ``ctr-oct bench calibration``).
+PER_TUBE = {
+    "curvature_rel": (0.08, -0.07, 0.09, -0.06),
+    "transmission_m": (0.0, 0.07, -0.08, 0.06),
+    "home_offset_m": (0.2e-3, -0.15e-3, 0.1e-3, -0.1e-3),
+    "home_angle_rad": (0.02, -0.03, 0.04, -0.02),
+}
 
 
 def perturbed_config(
     nominal: SimConfig,
-    curvature_rel: tuple[float, ...] = (0.08, -0.07, 0.09),
-    transmission_m: tuple[float, ...] = (0.0, 0.07, -0.08),
-    home_offset_m: tuple[float, ...] = (0.2e-3, -0.15e-3, 0.1e-3),
+    curvature_rel: tuple[float, ...] | None = None,
+    transmission_m: tuple[float, ...] | None = None,
+    home_offset_m: tuple[float, ...] | None = None,
+    home_angle_rad: tuple[float, ...] | None = None,
     probe_shift_m: tuple[float, float, float] = (120e-6, -150e-6, 60e-6),
     probe_tilt_rad: tuple[float, float, float] = (0.02, -0.015, 0.025),
     backlash_m: float = 30e-6,
@@ -36,15 +46,30 @@ def perturbed_config(
 ) -> SimConfig:
     """The unknown bench: ``nominal`` with each tube's κ × (1 + ``curvature_rel[i]``), its
     straight transmission + ``transmission_m[i]`` (m; a tube without one keeps none), its home
-    tip + ``home_offset_m[i]`` (m), the probe (``nominal.probe`` or the default one on this
-    robot's home tip) shifted by ``probe_shift_m`` (base frame, m) and tilted by the rotation
-    vector ``probe_tilt_rad`` (base frame, rad), the linear stages' backlash ``backlash_m`` (m)
-    and the rotary stages' hysteresis ``hysteresis_rad`` (rad).
+    tip + ``home_offset_m[i]`` (m), its home angle + ``home_angle_rad[i]`` (rad), the probe
+    (``nominal.probe`` or the default one on this robot's home tip) shifted by ``probe_shift_m``
+    (base frame, m) and tilted by the rotation vector ``probe_tilt_rad`` (base frame, rad), the
+    linear stages' backlash ``backlash_m`` (m) and the rotary stages' hysteresis
+    ``hysteresis_rad`` (rad). A per-tube change left None is :data:`PER_TUBE`'s for this
+    robot's tube count.
 
     The defaults lie beyond the domain randomization's ranges (κ ±5 %, ±50 mm, probe ±30 µm and
-    ±0.01 rad, backlash 10 µm ± 50 %: ``RandomizationConfig``).
+    ±0.01 rad, backlash 10 µm ± 50 %: ``RandomizationConfig``; it does not turn the tubes in
+    their collets at all).
     """
     robot = nominal.robot
+    n = robot.n_tubes
+
+    def per_tube(name: str, given: tuple[float, ...] | None) -> tuple[float, ...]:
+        values = PER_TUBE[name][:n] if given is None else tuple(given)
+        if len(values) != n:
+            raise ValueError(f"{name} has {len(values)} values for a {n}-tube robot")
+        return values
+
+    curvature_rel = per_tube("curvature_rel", curvature_rel)
+    transmission_m = per_tube("transmission_m", transmission_m)
+    home_offset_m = per_tube("home_offset_m", home_offset_m)
+    home_angle_rad = per_tube("home_angle_rad", home_angle_rad)
     tubes = []
     for i, tube in enumerate(robot.tubes):
         straight = tube.straight_length_m
@@ -53,7 +78,9 @@ def perturbed_config(
         tubes.append(tube.replace(curvature_per_m=tube.curvature_per_m * (1 + curvature_rel[i]),
                                   straight_length_m=straight))  # fmt: skip
     home = tuple(float(h + d) for h, d in zip(robot.home_tip_s_m, home_offset_m, strict=True))
-    sim = nominal.replace(robot=robot.replace(tubes=tuple(tubes), home_tip_s_m=home))
+    angles = tuple(float(a + d) for a, d in zip(robot.alpha_home_rad, home_angle_rad, strict=True))
+    sim = nominal.replace(robot=robot.replace(tubes=tuple(tubes), home_tip_s_m=home,
+                                              home_angle_rad=angles))  # fmt: skip
     probe = sim.probe or default_probe(sim)
     rot = Rotation.from_rotvec(np.asarray(probe_tilt_rad, dtype=float)).as_matrix() @ probe.matrix
     origin = probe.origin + np.asarray(probe_shift_m, dtype=float)
@@ -95,7 +122,7 @@ def simulate_log(
     lo_r, hi_r = max(-rho_range_m, robot.task_rho_limits_m()[0]), min(
         rho_range_m, robot.task_rho_limits_m()[1])  # fmt: skip
     n = n_iterations
-    q_cmd, q_act = np.zeros((n, 6)), np.zeros((n, 6))
+    q_cmd, q_act = np.zeros((n, 2 * robot.n_tubes)), np.zeros((n, 2 * robot.n_tubes))
     tip, truth = np.zeros((n, 2)), np.zeros((n, 2))
     lost, score = np.zeros(n, dtype=bool), np.zeros(n)
     m = sim.reset(robot.q_home, rng)

@@ -178,6 +178,7 @@ def continuation(
 def solve_warm(
     q: np.ndarray,
     beta_home: np.ndarray,
+    alpha_home: np.ndarray,
     ell: np.ndarray,
     lstraight: np.ndarray,
     kappa: np.ndarray,
@@ -195,10 +196,12 @@ def solve_warm(
 ) -> tuple[int, float, int, bool, float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Solve at joints q (2n,) from the warm start, which is updated in place on success.
 
-    Warm (``has_warm[0]``): continuation from the last solution (``warm_q``, ``warm_c``). Cold:
-    from the torsion-free solution with every tube aligned to tube 1, the others rotated by
-    their wrapped relative angle. Returns (status, path fraction done, RK4 sweeps, cold,
-    det ∂r/∂c, α used (n,), β (n,), residual (n,), twist rates c (n,)); on success also
+    The tubes turn to α = ``alpha_home`` + q[0::2] and their bases sit at β = ``beta_home`` +
+    q[1::2] (rad, m). Warm (``has_warm[0]``): continuation from the last solution (``warm_q``,
+    ``warm_c``). Cold: from the torsion-free solution with every tube aligned to tube 1, the
+    others rotated by their wrapped relative angle. Returns (status, path fraction done, RK4
+    sweeps, cold, det ∂r/∂c, α used (n,), β (n,), residual (n,), twist rates c (n,)); on
+    success also
     returns the tip's twist and pose through :func:`continuation`'s outputs, recomputed by the
     caller with :func:`~ctr_oct_env.kinematics._shooting.nodes` when it needs the backbone.
     """
@@ -206,7 +209,7 @@ def solve_warm(
     alpha1 = np.empty(n)
     beta1 = np.empty(n)
     for i in range(n):
-        alpha1[i] = q[2 * i]
+        alpha1[i] = alpha_home[i] + q[2 * i]
         beta1[i] = beta_home[i] + q[2 * i + 1]
     cold = not has_warm[0]
     alpha0 = np.empty(n)
@@ -222,7 +225,7 @@ def solve_warm(
         c0 = np.zeros(n)
     else:
         for i in range(n):
-            alpha0[i] = warm_q[2 * i]
+            alpha0[i] = alpha_home[i] + warm_q[2 * i]
             beta0[i] = beta_home[i] + warm_q[2 * i + 1]
         c0 = warm_c.copy()
     status, c, det, shots, res, th_tip, pos, rot, done = continuation(

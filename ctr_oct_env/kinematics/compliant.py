@@ -99,6 +99,7 @@ class CompliantKinematics:
         self._gj = robot.torsional_stiffness_nm2 * float(torsional_stiffness_scale)
         self._radii = robot.outer_radii_m
         self._beta_home = robot.base_home_m
+        self._alpha_home = robot.alpha_home_rad
         a, b, _ = robot.limit_constraints
         self._lim_a, self._lim_b = np.ascontiguousarray(a), np.ascontiguousarray(b)
         self.last_solution: CompliantSolution | None = None
@@ -118,19 +119,20 @@ class CompliantKinematics:
     @property
     def solver_args(self) -> tuple:
         """The constants :func:`solve_warm` takes after q (the vector env passes them too)."""
-        return (self._beta_home, self._ell, self._lstr, self._kappa, self._ei, self._gj,
-                self.n_nodes, self.tol_residual_per_m, self.max_newton_iter, self.trust_rad,
-                self.min_substep, self.max_shots)  # fmt: skip
+        return (self._beta_home, self._alpha_home, self._ell, self._lstr, self._kappa, self._ei,
+                self._gj, self.n_nodes, self.tol_residual_per_m, self.max_newton_iter,
+                self.trust_rad, self.min_substep, self.max_shots)  # fmt: skip
 
     def batch_arrays(self) -> dict[str, np.ndarray]:
         """The model's arrays by the names the batched kernels take (:mod:`ctr_oct_env.batch`):
-        the robot's per-tube constants stacked (β_home, ℓ, ℓ_straight, κ, EI, GJ, radius), the
+        the robot's per-tube constants stacked (β_home, ℓ, ℓ_straight, κ, EI, GJ, radius,
+        α_home), the
         warm start (the batch updates it in place) and the solver settings."""
         robot = np.stack([self._beta_home, self._ell, self._lstr, self._kappa, self._ei,
-                          self._gj, self._radii])  # fmt: skip
+                          self._gj, self._radii, self._alpha_home])  # fmt: skip
         return {"robot": np.ascontiguousarray(robot), "warm_q": self._warm_q,
                 "warm_c": self._warm_c, "has_warm": self._has_warm,
-                "solver": np.array(self.solver_args[6:], dtype=np.float64)}  # fmt: skip
+                "solver": np.array(self.solver_args[7:], dtype=np.float64)}  # fmt: skip
 
     def raise_failure(self, status: int, q: np.ndarray, done: float, shots: int,
                       cold: bool) -> None:

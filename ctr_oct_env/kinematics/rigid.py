@@ -131,6 +131,7 @@ class RigidKinematics:
         self._ei = robot.bending_stiffness_nm2
         self._radii = robot.outer_radii_m
         self._beta_home = robot.base_home_m
+        self._alpha_home = robot.alpha_home_rad
         a, b, _ = robot.limit_constraints
         self._lim_a, self._lim_b = np.ascontiguousarray(a), np.ascontiguousarray(b)
 
@@ -142,7 +143,7 @@ class RigidKinematics:
         the compliant model's layout: no torsion, so GJ = 1, no warm start, no solver)."""
         n = self.robot.n_tubes
         robot = np.stack([self._beta_home, self._ell, self._lstr, self._kappa, self._ei,
-                          np.ones_like(self._ell), self._radii])  # fmt: skip
+                          np.ones_like(self._ell), self._radii, self._alpha_home])  # fmt: skip
         return {"robot": np.ascontiguousarray(robot), "warm_q": np.zeros(2 * n),
                 "warm_c": np.zeros(n), "has_warm": np.zeros(1, np.bool_),
                 "solver": np.zeros(6)}  # fmt: skip
@@ -156,7 +157,7 @@ class RigidKinematics:
     def solve(self, q: np.ndarray) -> Backbone:
         """Backbone for joints q (2n,) after checking the joint limits."""
         q = checked_q(self.robot, q, self._lim_a, self._lim_b)
-        alpha = np.ascontiguousarray(q[0::2])
+        alpha = self._alpha_home + q[0::2]
         beta = self._beta_home + q[1::2]
         s, p, r, rad = _rigid_backbone(
             alpha,
@@ -187,7 +188,7 @@ class RigidKinematics:
         """(tip position (3,) m, tip material frame (3, 3)) without the backbone arrays."""
         q = checked_q(self.robot, q, self._lim_a, self._lim_b)
         return _rigid_tip(
-            np.ascontiguousarray(q[0::2]),
+            self._alpha_home + q[0::2],
             self._beta_home + q[1::2],
             self._ell,
             self._lstr,

@@ -144,6 +144,9 @@ class RobotConfig(StrictModel):
     the front plate; the home base positions follow as β_i,home = home_tip_s_m[i] − ℓ_i, so they
     adapt when transmission lengths are randomized. Default (a documented choice, not from the
     paper): tube 1 exposed 20 mm, tube 2 15 mm beyond tube 1's tip, tube 3 15 mm beyond tube 2's.
+    ``home_angle_rad[i]`` is the angle of tube i's precurvature plane when its rotary stage
+    reads 0 (how the tube sits in its collet), so the tube turns to α_i,home + α_i; None: every
+    plane at 0 (the model's reference, x̂ of the base frame), as on a bench homed to it.
 
     Joint limits (``check_q``): every linear stage within ±``stage_travel_m``/2 of home (home at
     mid-travel, an assumption); bases behind the front plate (β_i ≤ 0); hardware ordering of the
@@ -155,6 +158,7 @@ class RobotConfig(StrictModel):
 
     tubes: tuple[Tube, ...] = Field(default_factory=_table_i_tubes, min_length=1)
     home_tip_s_m: tuple[float, ...] = (0.020, 0.035, 0.050)
+    home_angle_rad: tuple[float, ...] | None = None
     stage_travel_m: float = Field(default=OWIS_LIMES_90_55_TRAVEL_M, gt=0.0)
 
     @model_validator(mode="after")
@@ -170,6 +174,11 @@ class RobotConfig(StrictModel):
             raise ValueError(
                 f"home_tip_s_m has {len(self.home_tip_s_m)} entries for {len(self.tubes)} tubes"
             )
+        angles = self.home_angle_rad
+        if angles is not None and (len(angles) != len(self.tubes)
+                                   or not all(math.isfinite(a) for a in angles)):
+            raise ValueError(f"home_angle_rad must be {len(self.tubes)} finite angles (rad), "
+                             f"one per tube, got {angles}")  # fmt: skip
         try:
             self.check_q(self.q_home)
         except JointLimitError as err:
@@ -214,6 +223,13 @@ class RobotConfig(StrictModel):
     def base_home_m(self) -> np.ndarray:
         """β_i,home (m): arc length of each tube's base at home (≤ 0)."""
         return np.asarray(self.home_tip_s_m, dtype=float) - self.tube_lengths_m
+
+    @property
+    def alpha_home_rad(self) -> np.ndarray:
+        """α_i,home (rad): each tube's precurvature angle at its rotary stage's zero."""
+        if self.home_angle_rad is None:
+            return np.zeros(self.n_tubes)
+        return np.asarray(self.home_angle_rad, dtype=float)
 
     @property
     def rho_limits_m(self) -> tuple[float, float]:
