@@ -52,6 +52,14 @@ def latest(env_id: str) -> str:
     return f"{family(env_id)}-v{LATEST_VERSION}"
 
 
+def env_class(env_id: str) -> type:
+    """The env class a registered ``env_id`` makes (its entry point, imported)."""
+    register_envs()
+    if env_id not in gym.registry:
+        raise ValueError(f"unknown env id {env_id!r}; the ids are {list(PLANE_IDS + VOLUME_IDS)}")
+    return gym.envs.registration.load_env_creator(gym.spec(env_id).entry_point)
+
+
 def register_envs() -> None:
     """Register every id with Gymnasium (idempotent): each env at versions 0 to LATEST_VERSION."""
     for env_id, entry_point in {**_ENTRY_POINTS, **_ENTRY_POINTS_3D}.items():

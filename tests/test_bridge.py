@@ -539,6 +539,29 @@ def test_the_action_scaling_is_the_envs() -> None:
             env._joint_target(np.array(bad))
 
 
+@pytest.mark.parametrize("env_id", ["CTROCT-Coords-v1", "CTROCT-Goal-v1", "CTROCT-Image-v1"])
+def test_the_bridges_observation_is_the_envs_of_the_same_tracker_outputs(env_id: str) -> None:
+    from ctr_oct_env.bridge.controller import bench_ids
+    from ctr_oct_env.registration import env_class
+
+    env = gym.make(env_id).unwrapped
+    obs, _ = env.reset(seed=3)
+    for _ in range(4):
+        m = env._last.measurement
+        err = env.task.error_um(m.tracked_px, env.target_px)
+        again = env_class(env_id).observe_tracker(env.task, env.config, m.tracked_px,
+                                                  env.target_px, err, m.track.score, m.image)
+        for a, b in zip(leaves(obs), leaves(again), strict=True):
+            assert np.array_equal(a, b)
+        obs, *_ = env.step(env.action_space.sample())
+    assert env_id in bench_ids() and not any(i.startswith("CTROCT3D") for i in bench_ids())
+
+
+def leaves(obs):
+    """The arrays of an observation (a Dict space's in key order)."""
+    return [obs[k] for k in sorted(obs)] if isinstance(obs, dict) else [obs]
+
+
 def test_the_published_table_has_a_row_per_run_and_sums_the_limit_checks() -> None:
     from collections import Counter
 

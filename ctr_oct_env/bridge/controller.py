@@ -1,8 +1,8 @@
 """The controller node: any SB3-style policy against a bench, over the protocol.
 
 One iteration is the env's step seen from the bench: a fresh measurement (TIP, and the B-scan
-for an image policy) → the env's observation of it (:func:`~ctr_oct_env.envs.coords_observation`,
-:func:`~ctr_oct_env.envs.goal_observation`, :func:`~ctr_oct_env.envs.image_observation`) →
+for an image policy) → the env's observation of it (the env class's
+:meth:`~ctr_oct_env.envs.base.CTROCTEnv.observe_tracker`, what its own steps observe) →
 ``policy.predict`` → the env's action scaling → the stage limits → one CMD, resent until its
 ACK. The episode ends by the task's rules
 (:meth:`~ctr_oct_env.tasks.PositioningTask.tracked_end_reason`: ``"reached"`` and ``"lost"``),
@@ -55,13 +55,16 @@ from ctr_oct_env.bridge.protocol import (
 )
 from ctr_oct_env.bridge.transport import DEFAULT_HOST, Address, Endpoint, bench_time_us, udp_url
 from ctr_oct_env.config import StrictModel
-from ctr_oct_env.envs import EnvConfig, coords_observation, goal_observation, image_observation
+from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.envs.base import joint_target, paper_joints  # noqa: F401 (re-exported)
-from ctr_oct_env.registration import MAX_EPISODE_STEPS, PLANE_IDS, family
+from ctr_oct_env.registration import MAX_EPISODE_STEPS, PLANE_IDS, VOLUME_IDS, env_class
 from ctr_oct_env.tasks import PositioningTask, is_failure
 
-# by family: any version of the plane ids
-OBSERVATIONS = {"CTROCT-Coords": "coords", "CTROCT-Goal": "goal", "CTROCT-Image": "image"}
+
+def bench_ids() -> list[str]:
+    """The ids whose observations the bridge builds (their env class is ``bench_observable``)."""
+    return [i for i in PLANE_IDS + VOLUME_IDS if env_class(i).bench_observable]
+
 
 class ControllerConfig(StrictModel):
     """Timeouts and limits of the controller node (ms)."""
@@ -96,11 +99,11 @@ class Controller:
         host: str = DEFAULT_HOST,
         on_record: Callable[[IterationRecord], None] | None = None,
     ) -> None:
-        if family(env_id) not in OBSERVATIONS or env_id not in PLANE_IDS:
-            known = [i for i in PLANE_IDS if family(i) in OBSERVATIONS]
+        known = bench_ids()
+        if env_id not in known:
             raise ValueError(f"the bridge builds observations of {known}, not {env_id!r}")
         self.policy = policy
-        self.kind = OBSERVATIONS[family(env_id)]
+        self.env_class = env_class(env_id)
         self.config = config
         self.settings = settings or ControllerConfig()
         self.task = PositioningTask(config.task, config.sim.imaging)
@@ -139,7 +142,8 @@ class _Run:
         self.target = target
         self.counts: Counter[str] = Counter()
         self.status: dict[Role, Status] = {}
-        self.frames = FrameAssembler(ctl.config.sim.imaging.shape) if ctl.kind == "image" else None
+        full = ctl.env_class.needs_full_frame
+        self.frames = FrameAssembler(ctl.config.sim.imaging.shape) if full else None
         self.candidate: Measurement | None = None
         self.newest_frame = 0
         self.cmd_id = 0
@@ -294,12 +298,9 @@ class _Run:
         return self.command(Command(self.next_id(), q_cmd), rec)
 
     def observation(self, m: Measurement, err_um: np.ndarray) -> Any:
-        task = self.ctl.task
-        if self.ctl.kind == "coords":
-            return coords_observation(task, m.tracked_px, self.target, err_um, m.score)
-        if self.ctl.kind == "goal":
-            return goal_observation(task, m.tracked_px, self.target, m.score)
-        return image_observation(m.image, self.target, self.ctl.config.image_size_px)
+        ctl = self.ctl
+        return ctl.env_class.observe_tracker(ctl.task, ctl.config, m.tracked_px, self.target,
+                                             err_um, m.score, m.image)
 
     def next_id(self) -> int:
         self.cmd_id += 1

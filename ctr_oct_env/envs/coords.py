@@ -7,6 +7,7 @@ import numpy as np
 from numba import njit
 
 from ctr_oct_env.envs.base import CTROCTEnv
+from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.simulator import Measurement
 from ctr_oct_env.tasks import Errors, PositioningTask
 
@@ -161,6 +162,7 @@ class CoordsEnv(CTROCTEnv):
     """
 
     tolerance_task = True
+    bench_observable = True
 
     def _make_observation_space(self) -> gym.spaces.Box:
         low = OBS_LOW
@@ -169,6 +171,11 @@ class CoordsEnv(CTROCTEnv):
         return gym.spaces.Box(low, -low, dtype=np.float32)
 
     def _observe(self, m: Measurement, errors: Errors) -> np.ndarray:
-        return coords_observation(
-            self.task, m.tracked_px, self.target_px, errors.tracked_um, m.track.score
-        )
+        return self.observe_tracker(self.task, self.config, m.tracked_px, self.target_px,
+                                    errors.tracked_um, m.track.score)
+
+    @classmethod
+    def observe_tracker(cls, task: PositioningTask, config: EnvConfig, tracked_px: np.ndarray,
+                        target_px: np.ndarray, tracked_error_um: np.ndarray, score: float,
+                        image: np.ndarray | None = None) -> np.ndarray:
+        return coords_observation(task, tracked_px, target_px, tracked_error_um, score)

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.envs.base import CTROCTEnv
+from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.envs.coords import normalized_px
 from ctr_oct_env.simulator import Measurement
 from ctr_oct_env.tasks import Errors, PositioningTask, is_failure
@@ -55,8 +56,17 @@ class GoalEnv(CTROCTEnv):
         obs = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         return gym.spaces.Dict({"observation": obs, "achieved_goal": goal, "desired_goal": goal})
 
+    bench_observable = True
+
     def _observe(self, m: Measurement, errors: Errors) -> dict[str, np.ndarray]:
-        return goal_observation(self.task, m.tracked_px, self.target_px, m.track.score)
+        return self.observe_tracker(self.task, self.config, m.tracked_px, self.target_px,
+                                    errors.tracked_um, m.track.score)
+
+    @classmethod
+    def observe_tracker(cls, task: PositioningTask, config: EnvConfig, tracked_px: np.ndarray,
+                        target_px: np.ndarray, tracked_error_um: np.ndarray, score: float,
+                        image: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        return goal_observation(task, tracked_px, target_px, score)
 
     def compute_reward(
         self,

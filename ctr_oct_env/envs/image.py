@@ -7,8 +7,9 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.envs.base import CTROCTEnv
+from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.simulator import Measurement
-from ctr_oct_env.tasks import Errors
+from ctr_oct_env.tasks import Errors, PositioningTask
 
 TARGET_MARK_SIGMA_PX = 1.5  # width of the target mark in the coarse view, px of that view
 
@@ -65,6 +66,7 @@ class ImageEnv(CTROCTEnv):
     """
 
     needs_full_frame = True
+    bench_observable = True
 
     def _make_observation_space(self) -> gym.spaces.Box:
         s = self.config.image_size_px
@@ -75,3 +77,11 @@ class ImageEnv(CTROCTEnv):
         if getattr(self, "_mark_key", None) != key:  # the same mark all episode: draw it once
             self._mark_key, self._mark = key, target_mark(self.target_px, m.image.shape, key[1])
         return image_observation(m.image, self.target_px, key[1], self._mark)
+
+    @classmethod
+    def observe_tracker(cls, task: PositioningTask, config: EnvConfig, tracked_px: np.ndarray,
+                        target_px: np.ndarray, tracked_error_um: np.ndarray, score: float,
+                        image: np.ndarray | None = None) -> np.ndarray:
+        if image is None:
+            raise ValueError("the Image ids observe the whole B-scan: give its image")
+        return image_observation(image, target_px, config.image_size_px)
