@@ -26,7 +26,7 @@ from ctr_oct_env.envs.coords3d import coords3d_observation
 
 def teacher_observation(env: gym.Env, info: dict[str, Any]) -> np.ndarray:
     """The ``CTROCT3D-Coords-v1`` observation of the state ``info`` reports."""
-    return coords3d_observation(env.unwrapped, info["tracked"], info["target"],
+    return coords3d_observation(env.unwrapped.task, info["tracked"], info["target"],
                                 info["tracked_error_xyz_um"], info["score"])
 
 

@@ -727,15 +727,14 @@ def _add_sweep(sub: argparse._SubParsersAction) -> None:
 
 
 def _bridge_sim(args: argparse.Namespace) -> int:
-    from ctr_oct_env.bench.bridge import serve
+    from ctr_oct_env.bench.bridge import bench_config, serve
     from ctr_oct_env.bridge import FaultConfig, SimBenchConfig
-    from ctr_oct_env.envs import EnvConfig
 
     imaging_port = args.imaging_port
     if imaging_port is None:  # the robot's port + 1 (0: any free port for both)
         imaging_port = args.port + 1 if args.port else 0
     config = SimBenchConfig(
-        env=EnvConfig.from_any(args.config),
+        env=bench_config(args.env, args.config),
         frame_rate_hz=args.frame_rate,
         seed=args.seed,
         host=args.host,
@@ -747,23 +746,32 @@ def _bridge_sim(args: argparse.Namespace) -> int:
 
 
 def _bridge_run(args: argparse.Namespace) -> int:
-    from ctr_oct_env.bench.bridge import load_policy, run_on_bench
+    from ctr_oct_env.bench.bridge import bench_config, load_policy, policy_env, run_on_bench
     from ctr_oct_env.bridge import Controller, FaultConfig, parse_udp_url
-    from ctr_oct_env.envs import EnvConfig
 
     robot = parse_udp_url(args.bench)
     imaging = parse_udp_url(args.imaging) if args.imaging else (robot[0], robot[1] + 1)
-    config = EnvConfig.from_any(args.config)
+    config = bench_config(policy_env(args.policy), args.config)
+    volume = config.sim.volume is not None
     height, width = config.sim.imaging.shape
-    x, y = args.target
+    if len(args.target) != (3 if volume else 2):
+        want = "X Y Z (px, px, µm out of the plane)" if volume else "X Y (px)"
+        raise ValueError(f"--target {' '.join(map(str, args.target))}: policy "
+                         f"{args.policy!r} acts in the {'volume' if volume else 'plane'}: "
+                         f"give {want}")  # fmt: skip
+    x, y = args.target[:2]
     if not (0 <= x < width and 0 <= y < height):
         raise ValueError(f"--target {x:g} {y:g} is outside the {width} × {height} px B-scan")
+    if volume and args.bench_log:
+        raise ValueError("--bench-log: a calibration log holds the plane's task joints "
+                         "(docs/calibration.md); a volume episode's iterations are in --log")
+    target = (x, y, args.target[2] * 1e-6) if volume else (x, y)
     policy, env_id = load_policy(args.policy, config)
     faults = FaultConfig(loss=args.loss, jitter_ms=args.jitter_ms, seed=args.episode)
     controller = Controller(policy, env_id, config, robot, imaging, faults=faults, host=args.bind)
     log = Path(args.log or f"reports/bridge/{Path(args.policy).name}_episode{args.episode}.csv")
     try:
-        ep = run_on_bench(controller, args.episode, (x, y), log, progress=not args.no_progress)
+        ep = run_on_bench(controller, args.episode, target, log, progress=not args.no_progress)
     finally:
         controller.close()
     if ep.reason == "bench_unavailable":
@@ -816,6 +824,8 @@ def _add_bridge(sub: argparse._SubParsersAction) -> None:
                      help="B-scans per second (default 25, the device's); 0: one per stage move")
     sim.add_argument("--seed", type=int, default=0, help="episode e starts as env seed SEED + e")
     sim.add_argument("--episodes", type=int, default=None, help="exit after this many episodes")
+    sim.add_argument("--env", default="CTROCT-Coords-v1", metavar="ID",
+                     help="the id whose simulator it runs (a CTROCT3D id: a C-scan bench)")
     sim.add_argument("--duration", type=float, default=None, help="exit after this many s")
     run = modes.add_parser(
         "run",
@@ -830,8 +840,9 @@ def _add_bridge(sub: argparse._SubParsersAction) -> None:
                      help="servo, servo-broyden, ..., ppo, sac, pixel or a model folder / zip")
     run.add_argument("--bench", required=True, help="robot node, udp://HOST:PORT")
     run.add_argument("--imaging", default=None, help="imaging node (default: bench port + 1)")
-    run.add_argument("--target", type=float, nargs=2, required=True, metavar=("X", "Y"),
-                     help="target in the B-scan, px (x: column, y: row)")
+    run.add_argument("--target", type=float, nargs="+", required=True, metavar="X Y [Z]",
+                     help="target in the B-scan, px (x: column, y: row); a volume policy's "
+                     "also Z, µm out of the plane")
     run.add_argument("--episode", type=int, default=0, help="episode number (default 0)")
     run.add_argument("--bind", default="127.0.0.1", help="controller address (default: 127.0.0.1)")
     run.add_argument("--log", default=None, help="per-iteration CSV (default: reports/bridge/)")

@@ -37,10 +37,12 @@ def q6(*values: float) -> np.ndarray:
 
 BODIES = [
     P.Start((250.5, 120.25), images=True),
+    P.Start((250.5, 120.25), target_z_m=6e-5),
     P.Stop(P.StopReason.LOST),
     P.Status(P.Role.ROBOT, P.State.RUNNING, 17, 123456789, q6(0, 0, 0, 1e-3, 0.2, 1e-3),
              q6(0, 0, 0, 1.016e-3, 0.19, 1.016e-3)),
     P.Tip(42, 987654321, 301.25, 99.5, 0.93, lost=True),
+    P.Tip(43, 987694321, 302.5, 98.25, 0.91, z_m=-4.5e-5),
     P.Frame(7, 5, 500, 350, 100, np.arange(3 * 500, dtype=np.uint8).reshape(3, 500)),
     P.Command(9, q6(0, 0, 0, -2e-4, -0.1, -2e-4), hold=True),
     P.Ack(9, P.AckStatus.REPEATED, (False, True, False, True, False, True), 55,
@@ -85,8 +87,8 @@ def _tip_bytes() -> bytes:
         (lambda d: d[:10], "short"),
         (lambda d: b"XXXX" + d[4:], "magic"),
         (lambda d: b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nAccept: */*\r\n\r\n", "magic"),
-        (lambda d: _resign(d[:4] + bytes([0]) + d[5:]), "version"),  # an old version
-        (lambda d: _resign(d[:4] + bytes([2]) + d[5:]), "version"),  # a newer one
+        (lambda d: _resign(d[:4] + bytes([P.VERSION - 1]) + d[5:]), "version"),  # an old one
+        (lambda d: _resign(d[:4] + bytes([P.VERSION + 1]) + d[5:]), "version"),  # a newer one
         (lambda d: d[:-1] + bytes([d[-1] ^ 1]), "crc"),
         (lambda d: d[:30] + bytes([d[30] ^ 4]) + d[31:], "crc"),
         (lambda d: _resign(d[:5] + bytes([99]) + d[6:]), "type"),
@@ -539,7 +541,10 @@ def test_the_action_scaling_is_the_envs() -> None:
             env._joint_target(np.array(bad))
 
 
-@pytest.mark.parametrize("env_id", ["CTROCT-Coords-v1", "CTROCT-Goal-v1", "CTROCT-Image-v1"])
+BENCH_IDS = ["CTROCT-Coords-v1", "CTROCT-Goal-v1", "CTROCT-Image-v1", "CTROCT3D-Coords-v1"]
+
+
+@pytest.mark.parametrize("env_id", BENCH_IDS)
 def test_the_bridges_observation_is_the_envs_of_the_same_tracker_outputs(env_id: str) -> None:
     from ctr_oct_env.bridge.controller import bench_ids
     from ctr_oct_env.registration import env_class
@@ -548,13 +553,14 @@ def test_the_bridges_observation_is_the_envs_of_the_same_tracker_outputs(env_id:
     obs, _ = env.reset(seed=3)
     for _ in range(4):
         m = env._last.measurement
-        err = env.task.error_um(m.tracked_px, env.target_px)
-        again = env_class(env_id).observe_tracker(env.task, env.config, m.tracked_px,
-                                                  env.target_px, err, m.track.score, m.image)
+        tracked = m.tracked if env.volume else m.tracked_px  # a volume's has its z
+        err = env.task.error_um(tracked, env.target)
+        again = env_class(env_id).observe_tracker(env.task, env.config, tracked, env.target,
+                                                  err, m.track.score, m.image)
         for a, b in zip(leaves(obs), leaves(again), strict=True):
             assert np.array_equal(a, b)
         obs, *_ = env.step(env.action_space.sample())
-    assert env_id in bench_ids() and not any(i.startswith("CTROCT3D") for i in bench_ids())
+    assert set(bench_ids()) == {f"{i[:-1]}{v}" for i in BENCH_IDS for v in (0, 1)}
 
 
 def leaves(obs):

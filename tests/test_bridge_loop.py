@@ -88,6 +88,42 @@ def test_over_the_bridge_an_episode_equals_the_env_bit_for_bit(bench: SimBench) 
     assert report["robot"]["outside_limits"] == 0 and report["imaging"]["frames"] == len(tracked)
 
 
+def test_a_volume_episode_over_the_bridge_equals_the_3d_env_bit_for_bit() -> None:
+    """A C-scan bench: the tip's depth crosses the protocol (START and TIP carry z), the servo
+    over the volume's three inputs acts on the bench as in ``CTROCT3D-Coords-v1``."""
+    from ctr_oct_env.envs.base import versioned
+
+    env_id = "CTROCT3D-Coords-v1"
+    env = gym.make(env_id)
+    obs, info = env.reset(seed=SEED)
+    policy = make_servo("servo3d", env)
+    ref = {"tracked": [info["tracked"]], "actions": []}
+    start = True
+    while True:
+        action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
+        start = False
+        obs, _, terminated, truncated, info = env.step(action)
+        ref["actions"].append(np.clip(np.asarray(action, dtype=np.float64), -1, 1))
+        ref["tracked"].append(info["tracked"])
+        if terminated or truncated:
+            break
+    config = versioned(EnvConfig.of_family(None, volume=True), 1)
+    with SimBench(SimBenchConfig(env=config, frame_rate_hz=0, seed=SEED)) as b:
+        ctl = Controller(make_servo("servo3d", env), env_id, config, b.robot_address,
+                         b.imaging_address, settings=PATIENT)  # fmt: skip
+        try:
+            _, first = env.reset(seed=SEED)
+            ep = ctl.run_episode(0, first["target"])
+        finally:
+            ctl.close()
+        report = b.end_episode((ep.session, 0))
+    tracked = [np.array([r.tracked_x_px, r.tracked_y_px, r.tracked_z_m]) for r in ep.records]
+    assert (ep.reason, ep.iterations) == (info.get("reason", "max_iterations"), len(ref["actions"]))
+    assert np.array_equal(np.array(tracked), np.array(ref["tracked"]))
+    assert np.array_equal(np.array([r.action for r in ep.records[:-1]]), np.array(ref["actions"]))
+    assert report["robot"]["true_error_norm_um"] == pytest.approx(info["error_um"], abs=1e-9)
+
+
 def test_malformed_and_foreign_datagrams_are_counted_and_the_nodes_go_on(bench: SimBench) -> None:
     before = bench.stats()
     tip = P.encode(P.Tip(1, 2, 3.0, 4.0, 0.5), 1, 2, 3, 4)
@@ -194,6 +230,10 @@ def test_the_bridge_imports_no_torch() -> None:
         (["--bench", "http://127.0.0.1:5600"], "use udp://HOST:PORT"),
         (["--bench", "udp://127.0.0.1:5600", "--target", "900", "10"], "outside the 500 × 350"),
         (["--policy", "nope"], "unknown policy 'nope'"),
+        (["--policy", "servo3d"], "acts in the volume: give X Y Z"),
+        (["--policy", "servo", "--target", "10", "10", "5"], "acts in the plane: give X Y"),
+        (["--policy", "servo3d", "--target", "10", "10", "5", "--bench-log", "b.csv"],
+         "--bench-log: a calibration log holds the plane's task joints"),
     ],
 )
 def test_bad_bridge_input_is_one_line_and_exit_2(argv: list[str], says: str, capsys) -> None:
@@ -224,14 +264,19 @@ def _lines(proc: subprocess.Popen, n: int, timeout_s: float) -> tuple[list[str],
     return [line.decode() for line in lines], rest
 
 
-def test_the_command_line_runs_a_bench_and_a_controller_on_loopback(tmp_path: Path) -> None:
-    env = gym.make("CTROCT-Coords-v0")
+@pytest.mark.parametrize(("env_id", "policy"), [("CTROCT-Coords-v1", "servo"),
+                                               ("CTROCT3D-Coords-v1", "servo3d")])
+def test_the_command_line_runs_a_bench_and_a_controller_on_loopback(env_id: str, policy: str,
+                                                                    tmp_path: Path) -> None:
+    env = gym.make(env_id)
     _, info = env.reset(seed=SEED + 2)
-    x, y = (f"{v:.6f}" for v in info["target_px"])
+    target = [f"{v:.6f}" for v in info["target_px"]]
+    if env_id.startswith("CTROCT3D"):
+        target.append(f"{info['target'][2] * 1e6:.6f}")  # µm out of the plane
     cli = [sys.executable, "-m", "ctr_oct_env.cli", "bridge"]
     sim = subprocess.Popen(
         [*cli, "sim", "--port", "0", "--frame-rate", "0", "--seed", str(SEED + 2),
-         "--episodes", "1"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+         "--episodes", "1", "--env", env_id], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
     )  # fmt: skip
     try:
         (robot_line, imaging_line, _), early = _lines(sim, 3, timeout_s=120)
@@ -239,8 +284,8 @@ def test_the_command_line_runs_a_bench_and_a_controller_on_loopback(tmp_path: Pa
         assert robot.startswith("udp://127.0.0.1:") and imaging.startswith("udp://127.0.0.1:")
         log = tmp_path / "episode.csv"
         run = subprocess.run(
-            [*cli, "run", "--policy", "servo", "--bench", robot, "--imaging", imaging,
-             "--target", x, y, "--log", str(log), "--no-progress"],
+            [*cli, "run", "--policy", policy, "--bench", robot, "--imaging", imaging,
+             "--target", *target, "--log", str(log), "--no-progress"],
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip
         assert run.returncode == 0, run.stdout + run.stderr

@@ -58,6 +58,23 @@ DROPPED = ("tips_stale", "tips_reordered", "tips_duplicate")  # measurements not
 WAITS = ("holds", "resends")  # zero commands while silent, CMD resends for lost ACKs
 
 
+def bench_config(env_id: str, config: Any = None) -> EnvConfig:
+    """The env config a bench of ``env_id`` runs: ``config`` (a preset, YAML, mapping or None)
+    in the id's family (plane or volume) with the id's version's behaviour."""
+    from ctr_oct_env.envs.base import versioned
+    from ctr_oct_env.registration import VOLUME_IDS, family
+
+    version = int(env_id.rpartition("-v")[2]) if family(env_id) != env_id else 0
+    return versioned(EnvConfig.of_family(config, volume=env_id in VOLUME_IDS), version)
+
+
+def policy_env(name: str) -> str:
+    """The id (latest version) whose observations policy ``name`` reads."""
+    from ctr_oct_env.agents.loading import resolve_policy
+
+    return latest(resolve_policy(name).env_id)
+
+
 def load_policy(name: str, config: EnvConfig) -> tuple[Any, str]:
     """(policy object, env id it reads) for a servo variant, a shipped agent or a model path."""
     from ctr_oct_env.agents.loading import build_policy, resolve_policy
@@ -119,7 +136,9 @@ class _IterationLog:
             self._file = self.path.open("w", newline="")
             self._writer = csv.DictWriter(self._file, [f.name for f in fields(IterationRecord)])
             self._writer.writeheader()
-        self._writer.writerow(asdict(rec))
+        row = {k: " ".join(map(repr, v)) if isinstance(v, tuple) else v
+               for k, v in asdict(rec).items()}  # an action or inputs: k numbers in one cell
+        self._writer.writerow(row)
         self._file.flush()
         self.rows += 1
 
@@ -165,13 +184,15 @@ def _url(addr: tuple[str, int]) -> str:
 def _event_line(kind: str, r: dict[str, Any]) -> str | None:
     e = r["key"][1]
     if kind == "robot:started":
-        x, y = r["target_px"]
-        return f"episode {e}: start of seed {r['seed']}; that seed's target {x:.1f} {y:.1f} px"
+        x, y, *z = r["target_px"]  # a volume's also has its z (m)
+        depth = f", {z[0] * 1e6:.1f} µm out of the plane" if z else ""
+        return (f"episode {e}: start of seed {r['seed']}; that seed's target {x:.1f} {y:.1f} "
+                f"px{depth}")
     if kind == "robot:ended":
         return (f"episode {e} ended ({r['why']}): true error {r['true_error_norm_um']:.1f} µm, "
                 f"{r['commands']} commands, {r['outside_limits']} outside the limits")  # fmt: skip
     if kind == "imaging:ended":
-        return (f"episode {e}: {r['frames']} B-scans, {r['lost_frames']} lost, "
+        return (f"episode {e}: {r['frames']} acquisitions, {r['lost_frames']} lost, "
                 f"{r['out_of_field_frames']} with the tip out of the field")  # fmt: skip
     return None
 

@@ -56,7 +56,11 @@ from ctr_oct_env.bridge.protocol import (
 from ctr_oct_env.bridge.transport import DEFAULT_HOST, Address, Endpoint, bench_time_us, udp_url
 from ctr_oct_env.config import StrictModel
 from ctr_oct_env.envs import EnvConfig
-from ctr_oct_env.envs.base import joint_target, paper_joints  # noqa: F401 (re-exported)
+from ctr_oct_env.envs.base import (  # noqa: F401 (joint_target, paper_joints re-exported)
+    joint_target,
+    paper_joints,
+    scaled_joints,
+)
 from ctr_oct_env.registration import MAX_EPISODE_STEPS, PLANE_IDS, VOLUME_IDS, env_class
 from ctr_oct_env.tasks import PositioningTask, is_failure
 
@@ -107,7 +111,8 @@ class Controller:
         self.config = config
         self.settings = settings or ControllerConfig()
         self.task = PositioningTask(config.task, config.sim.imaging)
-        self.joints = paper_joints(config)
+        self.volume = self.task.volume  # a C-scan bench: targets and tips have z (m)
+        self.joints = scaled_joints(config, self.task)
         self.max_step = step_limits(config.sim.actuators, config.sim.robot.n_tubes)
         self.nodes = {Role.ROBOT: robot, Role.IMAGING: imaging}
         self.endpoint = Endpoint(host, 0, faults)
@@ -116,10 +121,12 @@ class Controller:
         self._episodes: set[int] = set()
 
     def run_episode(self, episode: int, target_px: Any) -> BridgeEpisode:
-        """One episode toward ``target_px`` (x, y px); ``episode`` is new in this session."""
+        """One episode toward ``target_px`` (x, y px; a volume's x, y px and z m);
+        ``episode`` is new in this session."""
         target = np.asarray(target_px, dtype=np.float64).reshape(-1)
-        if target.shape != (2,) or not np.all(np.isfinite(target)):
-            raise ValueError(f"target must be 2 finite numbers (x, y) px, got {target_px!r}")
+        n, what = (3, "(x, y px, z m)") if self.volume else (2, "(x, y) px")
+        if target.shape != (n,) or not np.all(np.isfinite(target)):
+            raise ValueError(f"target must be {n} finite numbers {what}, got {target_px!r}")
         if not 0 <= episode < 2**32 or episode in self._episodes:
             raise ValueError(f"episode {episode} is used or not in 0..2**32-1")
         self._episodes.add(episode)
@@ -193,7 +200,7 @@ class _Run:
             self.counts["tips_superseded"] += 1
         self.candidate = Measurement(
             tip.frame, tip.t_frame_us, bench_time_us(), np.array([tip.x_px, tip.y_px]),
-            tip.score, tip.lost,
+            tip.score, tip.lost, tracked_z_m=tip.z_m,
         )  # fmt: skip
 
     # -- the episode --
@@ -219,7 +226,8 @@ class _Run:
 
     def start(self) -> str | None:
         """START both nodes; None once both run (the start pose known), else the end reason."""
-        body = Start(tuple(self.target), images=self.frames is not None)
+        z = float(self.target[2]) if self.ctl.volume else 0.0
+        body = Start(tuple(self.target[:2]), images=self.frames is not None, target_z_m=z)
         if not self.handshake(body, State.RUNNING, self.s.start_timeout_ms):
             silent = [f"the {r.name.lower()} node at {udp_url(self.ctl.nodes[r])}"
                       for r in self.not_in(State.RUNNING)]  # fmt: skip
@@ -253,7 +261,7 @@ class _Run:
             m, holds = self.await_measurement()
             if m is None:
                 return "measurement_timeout"
-            err_um = ctl.task.error_um(m.tracked_px, self.target)
+            err_um = ctl.task.error_um(self.tracked(m), self.target)
             norm = float(np.linalg.norm(err_um))
             first = iteration == 0
             reason = None if first else ctl.task.tracked_end_reason(m.lost, norm)
@@ -263,7 +271,7 @@ class _Run:
             rec = IterationRecord(
                 iteration, m.frame, m.t_frame_us, self.t_ref,
                 1e-3 * (m.received_us - m.t_frame_us), *m.tracked_px, m.score, m.lost, norm,
-                reward, reason, holds=holds,
+                reward, reason, holds=holds, tracked_z_m=m.tracked_z_m,
             )  # fmt: skip
             self.records.append(rec)
             if reason is None:
@@ -290,16 +298,23 @@ class _Run:
         if not command_allowed(ctl.config.sim.robot, self.q_ref, q_cmd, ctl.max_step):
             raise RuntimeError(f"refused to send a command outside the limits: {q_cmd.tolist()}")
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
-        rec.action_alpha3, rec.action_rho = float(a[0]), float(a[1])
-        rec.alpha3_rad, rec.rho_m = (float(v) for v in ctl.joints.u(q_cmd))
+        inputs = ctl.joints.u(q_cmd)
+        rec.action, rec.inputs = tuple(map(float, a)), tuple(map(float, inputs))
+        if not ctl.volume:  # the plane's two inputs by name, (α3, ρ)
+            rec.action_alpha3, rec.action_rho = rec.action
+            rec.alpha3_rad, rec.rho_m = rec.inputs
         rec.limited = bool(np.any(limited))
         self.counts["commands_limited"] += int(rec.limited)
         self.moves += 1
         return self.command(Command(self.next_id(), q_cmd), rec)
 
+    def tracked(self, m: Measurement) -> np.ndarray:
+        """The tracked tip as the task reads it: (x, y) px, in a volume [x_px, y_px, z_m]."""
+        return m.tracked if self.ctl.volume else m.tracked_px
+
     def observation(self, m: Measurement, err_um: np.ndarray) -> Any:
         ctl = self.ctl
-        return ctl.env_class.observe_tracker(ctl.task, ctl.config, m.tracked_px, self.target,
+        return ctl.env_class.observe_tracker(ctl.task, ctl.config, self.tracked(m), self.target,
                                              err_um, m.score, m.image)
 
     def next_id(self) -> int:

@@ -25,7 +25,8 @@ END_REASONS: dict[str, StopReason] = {
 
 @dataclass(frozen=True)
 class Measurement:
-    """A TIP the controller acts on (px, bench clock µs), with its B-scan for image policies."""
+    """A TIP the controller acts on (px, bench clock µs), with its B-scan for image policies;
+    ``tracked_z_m`` the out-of-plane offset a volume bench tracks (0 on a B-scan bench)."""
 
     frame: int
     t_frame_us: int
@@ -34,6 +35,12 @@ class Measurement:
     score: float
     lost: bool
     image: np.ndarray | None = None
+    tracked_z_m: float = 0.0
+
+    @property
+    def tracked(self) -> np.ndarray:
+        """The tracked tip [x_px, y_px, z_m]."""
+        return np.append(self.tracked_px, self.tracked_z_m)
 
 
 @dataclass
@@ -59,6 +66,11 @@ class IterationRecord:
     limited: bool = False  # the limits cut the command
     holds: int = 0  # zero commands sent while waiting for this measurement
     resends: int = 0  # of the command sent after it
+    tracked_z_m: float = 0.0  # a volume bench's out-of-plane offset (0 on a B-scan bench)
+    # every id's: the policy's action (k, clipped to [-1, 1]) and the command sent as the env's
+    # inputs (k, rad or m); the alpha3 / rho fields above are the plane's two of them
+    action: tuple[float, ...] = ()
+    inputs: tuple[float, ...] = ()
 
 
 @dataclass
@@ -67,7 +79,7 @@ class BridgeEpisode:
 
     session: int
     episode: int
-    target_px: tuple[float, float]
+    target_px: tuple[float, ...]  # (x, y) px; a volume's (x, y) px and z m
     reason: str
     iterations: int  # moves commanded from a measurement (the env's steps)
     final_tracked_error_um: float

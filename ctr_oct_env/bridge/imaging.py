@@ -34,7 +34,7 @@ class ImagingNode(SimNode):
         rate = config.frame_rate_hz
         self.period_s = 1.0 / rate if rate > 0 else 0.0
         self.pending: tuple[Key, Address, bool, Packet] | None = None  # a START to begin
-        self.setup: tuple[Key, SceneState, np.random.Generator] | None = None
+        self.setup: tuple[Key, SceneState, np.random.Generator, Any] | None = None
         self.scene: SceneState | None = None
         self.moved = False
         self.next_frame_s = math.inf
@@ -76,9 +76,12 @@ class ImagingNode(SimNode):
         if self.pending is None or self.setup is None or self.setup[0] != self.pending[0]:
             return False
         key, self.addr, self.images, start = self.pending
-        _, self.scene, self.rng = self.setup
+        _, self.scene, self.rng, sample_rng = self.setup
         self.pending = self.setup = None
-        self.sim.reset_imaging(self.scene, self.rng)  # template at the start tip
+        # a volume's sample was drawn before the start (it must clear its surface): the same
+        # draw from the robot's copy of the stream at that point; the plane's comes next
+        episode = None if sample_rng is None else self.sim.new_episode(sample_rng)
+        self.sim.reset_imaging(self.scene, self.rng, episode)  # template at the start tip
         self.key, self.running, self.frame = key, True, 0
         self.figures = {"frames": 0, "lost_frames": 0, "out_of_field_frames": 0}
         self.status(self.addr, start, State.RUNNING)
@@ -91,7 +94,7 @@ class ImagingNode(SimNode):
         while self.side.poll():
             kind, key, scene, *rest = self.side.recv()
             if kind == "setup":
-                self.setup = (key, scene, rest[0])
+                self.setup = (key, scene, rest[0], rest[1])
             elif self.running and key == self.key:
                 self.scene, self.moved = scene, True
 
@@ -120,7 +123,8 @@ class ImagingNode(SimNode):
         image, track, tip = self.sim.observe(self.rng, full_frame=self.images)
         self.frame += 1
         session, episode = self.key
-        body = Tip(self.frame, t_frame, track.x_px, track.y_px, track.score, bool(track.lost))
+        body = Tip(self.frame, t_frame, track.x_px, track.y_px, track.score, bool(track.lost),
+                   float(getattr(track, "z_m", 0.0)))  # a B-scan's track has no depth
         self.endpoint.send(body, self.addr, session, episode)
         if self.images:
             self._send_image(image, t_frame)

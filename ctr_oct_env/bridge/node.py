@@ -52,7 +52,7 @@ class SimBenchConfig(StrictModel):
                              "randomization.enabled to false")  # fmt: skip
         n = self.env.sim.robot.n_tubes
         if 2 * n != N_JOINTS:
-            raise ValueError(f"protocol v1 carries {N_JOINTS} joints (3 tubes); robot has {n}")
+            raise ValueError(f"protocol v2 carries {N_JOINTS} joints (3 tubes); robot has {n}")
         return self
 
 

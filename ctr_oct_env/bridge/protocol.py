@@ -1,4 +1,4 @@
-"""The bench protocol, version 1: fixed-layout little-endian datagrams (``docs/bridge.md``).
+"""The bench protocol, version 2: fixed-layout little-endian datagrams (``docs/bridge.md``).
 
 Every datagram is a 28-byte header, a payload whose layout the message type fixes, and a
 CRC-32 of both::
@@ -10,10 +10,11 @@ CRC-32 of both::
 ``seq`` counts the sender's datagrams (+1 each, resends included); ``session`` is chosen by the
 controller for one run and echoed by the nodes; ``episode`` numbers the episodes of a session;
 ``t_send_us`` is the sender's bench clock (µs). Joints are [α1, ρ1, α2, ρ2, α3, ρ3] in rad and
-m; image coordinates in px (x the column, y the row).
+m; image coordinates in px (x the column, y the row), and the out-of-plane offset z in m (0 for
+a B-scan bench; a C-scan bench's tracker estimates it). Version 2 added z to START and TIP.
 
 :func:`decode` raises :class:`ProtocolError` (with a ``kind`` a node counts) on anything that is
-not a well-formed version-1 datagram; it never raises anything else.
+not a well-formed version-2 datagram; it never raises anything else.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from typing import ClassVar
 import numpy as np
 
 MAGIC = b"CTRB"
-VERSION = 1
+VERSION = 2  # 2: START and TIP carry the out-of-plane z (a volume bench)
 N_JOINTS = 6  # the paper's 3-tube robot
 HEADER = struct.Struct("<4sBBHIIIQ")
 CRC = struct.Struct("<I")
@@ -87,7 +88,7 @@ CMD_HOLD = 0x1  # CMD flag: hold still (q_target is the last acknowledged q_comm
 
 
 class ProtocolError(ValueError):
-    """A datagram that is not a well-formed version-1 message; ``kind`` says why."""
+    """A datagram that is not a well-formed version-2 message; ``kind`` says why."""
 
     KINDS: ClassVar[tuple[str, ...]] = (
         "short", "magic", "version", "crc", "type", "length", "value"
@@ -119,21 +120,24 @@ def _enum(cls: type[IntEnum], value: int) -> IntEnum:
 
 @dataclass(frozen=True)
 class Start:
-    """Start an episode toward ``target_px`` (x, y); ``images``: also send FRAME datagrams."""
+    """Start an episode toward ``target_px`` (x, y) and ``target_z_m`` out of the plane (0 on a
+    B-scan bench); ``images``: also send FRAME datagrams."""
 
     TYPE: ClassVar[MsgType] = MsgType.START
-    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<dd")
+    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<ddd")
     target_px: tuple[float, float]
     images: bool = False
+    target_z_m: float = 0.0
 
     def pack(self) -> tuple[int, bytes]:
-        return (START_IMAGES if self.images else 0), self.LAYOUT.pack(*self.target_px)
+        flags = START_IMAGES if self.images else 0
+        return flags, self.LAYOUT.pack(*self.target_px, self.target_z_m)
 
     @classmethod
     def unpack(cls, flags: int, payload: bytes) -> Start:
-        x, y = cls.LAYOUT.unpack(payload)
-        _finite("target_px", x, y)
-        return cls((x, y), bool(flags & START_IMAGES))
+        x, y, z = cls.LAYOUT.unpack(payload)
+        _finite("target", x, y, z)
+        return cls((x, y), bool(flags & START_IMAGES), z)
 
 
 @dataclass(frozen=True)
@@ -199,26 +203,30 @@ class Status:
 
 @dataclass(frozen=True)
 class Tip:
-    """One tracked frame: tip (x, y) px, NCC peak score, lost flag, acquisition time (µs)."""
+    """One tracked frame (a B-scan, or a C-scan on a volume bench): tip (x, y) px and its
+    out-of-plane offset ``z_m`` (0 on a B-scan bench), NCC peak score, lost flag, acquisition
+    time (µs)."""
 
     TYPE: ClassVar[MsgType] = MsgType.TIP
-    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<IQddd")
+    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<IQdddd")
     frame: int
     t_frame_us: int
     x_px: float
     y_px: float
     score: float
     lost: bool = False
+    z_m: float = 0.0
 
     def pack(self) -> tuple[int, bytes]:
-        payload = self.LAYOUT.pack(self.frame, self.t_frame_us, self.x_px, self.y_px, self.score)
+        payload = self.LAYOUT.pack(self.frame, self.t_frame_us, self.x_px, self.y_px, self.z_m,
+                                   self.score)  # fmt: skip
         return (TIP_LOST if self.lost else 0), payload
 
     @classmethod
     def unpack(cls, flags: int, payload: bytes) -> Tip:
-        frame, t_frame, x, y, score = cls.LAYOUT.unpack(payload)
-        _finite("tip", x, y, score)
-        return cls(frame, t_frame, x, y, score, bool(flags & TIP_LOST))
+        frame, t_frame, x, y, z, score = cls.LAYOUT.unpack(payload)
+        _finite("tip", x, y, z, score)
+        return cls(frame, t_frame, x, y, score, bool(flags & TIP_LOST), z)
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ time shows that move.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -32,6 +33,7 @@ from ctr_oct_env.bridge.protocol import (
     State,
 )
 from ctr_oct_env.bridge.transport import Address, bench_time_us
+from ctr_oct_env.joints import JointSet
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.tasks import solver_failure
 
@@ -47,6 +49,8 @@ class RobotNode(SimNode):
     def __init__(self, config: SimBenchConfig, control: Any, side: Any, lock: Any) -> None:
         super().__init__(config, control, side, lock, config.robot_port, stream=1)
         self.max_step = step_limits(config.env.sim.actuators, self.sim.robot.n_tubes)
+        self.joints = JointSet(config.env.joints, self.sim.robot.q_home)  # the env's inputs
+        self.half = self.task.input_ranges(self.sim, self.joints)  # its start and target ranges
         self.episode_counts: dict[str, int] = {}
         self.counts.update(dict.fromkeys((*ROBOT_COUNTS, "not_running"), 0))
         self.last_ack: Ack | None = None
@@ -61,25 +65,32 @@ class RobotNode(SimNode):
         if state is None:
             if self.running:
                 self.finish("restarted")
-            self._begin((packet.session, packet.episode), packet.body.target_px)
+            body = packet.body
+            target = (*body.target_px, body.target_z_m) if self.sim.volume else body.target_px
+            self._begin((packet.session, packet.episode), np.asarray(target))
             state = State.RUNNING
         if state is State.RUNNING:
             self._joint_status(addr, packet, state)
         else:
             self.status(addr, packet, state)
 
-    def _begin(self, key: Key, target_px: tuple[float, float]) -> None:
+    def _begin(self, key: Key, target: np.ndarray) -> None:
         seed = self.config.seed + key[1]
         rng = np.random.default_rng(seed)  # what env.reset(seed=seed) seeds
-        q_start, target = self.task.sample(self.sim, rng)
+        sample_rng, surface = None, None
+        if self.sim.volume is not None:  # the env draws a volume's sample first (its surface)
+            sample_rng = copy.deepcopy(rng)
+            surface = self.sim.new_episode(rng).sample.surface_px
+        q_start, target_drawn = self.task.sample(self.sim, rng, self.joints, self.half, surface)
         rng.integers(RENDER_SEED_BOUND)  # so the imaging side continues the env's stream
         scene = self.sim.reset_stages(q_start, rng)  # the stage scatter seed, as the env draws it
         self.key, self.running, self.fault = key, True, None
-        self.seed, self.q_start, self.scenario_target = seed, q_start, target
-        self.target_px = np.asarray(target_px, dtype=np.float64)  # the controller's
+        self.seed, self.q_start, self.scenario_target = seed, q_start, target_drawn
+        self.target = np.asarray(target, dtype=np.float64)  # the controller's
         self.last_ack, self.episode_counts = None, dict.fromkeys(ROBOT_COUNTS, 0)
-        self.t_settled = self._publish("setup", key, scene, rng)
-        self.control.send(("started", {"key": key, "seed": seed, "target_px": target.tolist()}))
+        self.t_settled = self._publish("setup", key, scene, rng, sample_rng)
+        self.control.send(("started", {"key": key, "seed": seed,
+                                       "target_px": target_drawn.tolist()}))
 
     def _publish(self, kind: str, *payload: Any) -> int:
         """Hand the scene to the imaging side; returns the settle time (bench clock, µs)."""
@@ -152,14 +163,15 @@ class RobotNode(SimNode):
         """The episode's stage figures and the simulation's truth (not on the protocol)."""
         act = self.sim.actuators
         tip = self.sim.imager.tip_pixel(self.sim.state)  # the true fiber end where it stopped
-        error_um = self.task.error_um(tip, self.target_px)
+        error_um = self.task.error_um(tip, self.target)
         return {
             "seed": self.seed,
             "q_start": self.q_start.tolist(),
             "scenario_target_px": self.scenario_target.tolist(),
             "q_commanded": act.q_commanded.tolist(),
             "q_actual": act.q_actual.tolist(),
-            "target_px": self.target_px.tolist(),
+            "target_px": self.target[:2].tolist(),
+            "target": self.target.tolist(),
             "true_tip_px": tip.tolist(),
             "true_error_um": error_um.tolist(),
             "true_error_norm_um": float(np.linalg.norm(error_um)),

@@ -257,7 +257,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
             )
         self.height_px, self.width_px = cfg.sim.imaging.shape
         self.pixel_size_um = cfg.sim.imaging.pixel_size_um
-        self.joints = self._scaled_joints()
+        self.joints = scaled_joints(cfg, self.task, self.sim)
         self.scale = self.joints.scale  # each input's increment at |a| = 1 (rad or m)
         self._half = self.task.input_ranges(self.sim, self.joints)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self.joints.k,), dtype=np.float32)
@@ -265,14 +265,6 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         self._trail: deque[np.ndarray] = deque(maxlen=max(cfg.trail_length, 1))
         self._latency = MeasurementDelay(cfg.latency_frames)
         self._last = None
-
-    def _scaled_joints(self) -> JointSet:
-        """The actuated inputs with their action scaling: the config's ``joints.step``, else
-        ``max_step_um`` of tip motion at home per input (the volume ids, :func:`action_scale`)."""
-        joints = JointSet(self.config.joints, self.sim.robot.q_home)
-        if joints.scale is not None:
-            return joints
-        return joints.scaled(action_scale(self.sim, joints, self.task, self.config.max_step_um))
 
     # -- what subclasses define --
     @abc.abstractmethod
@@ -407,6 +399,19 @@ def versioned(config: Any, version: int) -> Any:
     if sim.volume is not None:
         sim = sim.replace(volume=sim.volume.replace(search_start=True))
     return config.replace(task=config.task.replace(true_tip_ends=False), sim=sim)
+
+
+def scaled_joints(config: EnvConfig, task: PositioningTask, sim: Simulator | None = None
+                  ) -> JointSet:
+    """The actuated inputs of ``config`` with their action scaling: its ``joints.step``, else
+    ``max_step_um`` of tip motion at home per input (the volume ids, :func:`action_scale`, on
+    ``sim``: None builds the config's). The env's and the bench bridge's, so a policy's action
+    moves the same joints by the same amount on both."""
+    joints = JointSet(config.joints, config.sim.robot.q_home)
+    if joints.scale is not None:
+        return joints
+    sim = sim if sim is not None else Simulator(config.sim)
+    return joints.scaled(action_scale(sim, joints, task, config.max_step_um))
 
 
 def action_scale(sim: Simulator, joints: JointSet, task: PositioningTask, step_um: float

@@ -9,27 +9,30 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.envs.base3d import CTROCT3DEnv
+from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.simulator import Measurement
-from ctr_oct_env.tasks import Errors, is_failure
+from ctr_oct_env.tasks import Errors, PositioningTask, is_failure
 
 FINE_ERROR_SCALE_UM = 200.0  # tanh scale of the fine error features, µm (as in 2-D)
 OBS_LOW = np.array([-1] * 6 + [-2] * 3 + [-1] * 4, dtype=np.float32)
 
 
-def normalized(env: CTROCT3DEnv, point: np.ndarray) -> np.ndarray:
+def normalized(task: PositioningTask, point: np.ndarray) -> np.ndarray:
     """[x_px, y_px, z_m] → [-1, 1]³ over the image and ± the volume's half depth."""
     p = np.asarray(point, dtype=np.float64)
-    half = np.array([env.width_px / 2.0, env.height_px / 2.0,
-                     env.config.task.volume_half_um * 1e-6])  # fmt: skip
+    half = np.array([task.width_px / 2.0, task.height_px / 2.0,
+                     task.config.volume_half_um * 1e-6])  # fmt: skip
     return (p - np.array([half[0], half[1], 0.0])) / half
 
 
-def coords3d_observation(env: CTROCT3DEnv, tracked: np.ndarray, target: np.ndarray,
+def coords3d_observation(task: PositioningTask, tracked: np.ndarray, target: np.ndarray,
                          tracked_error_um: np.ndarray, score: float) -> np.ndarray:
-    """The ``CTROCT3D-Coords-v1`` observation (13,) from tracker outputs (see the env doc)."""
-    half_um = np.array([env.width_px, env.height_px]) / 2.0 * env.task.scale_um[:2]
-    half_um = np.append(half_um, env.config.task.volume_half_um)
-    v = np.concatenate([normalized(env, tracked), normalized(env, target),
+    """The ``CTROCT3D-Coords-v1`` observation (13,) from tracker outputs (see the env doc):
+    the tracked tip and the target [x_px, y_px, z_m], the tracked error (µm per axis) and the
+    NCC score."""
+    half_um = np.array([task.width_px, task.height_px]) / 2.0 * task.scale_um[:2]
+    half_um = np.append(half_um, task.config.volume_half_um)
+    v = np.concatenate([normalized(task, tracked), normalized(task, target),
                         tracked_error_um / half_um, np.tanh(tracked_error_um / FINE_ERROR_SCALE_UM),
                         [score]])  # fmt: skip
     return np.clip(v, OBS_LOW, -OBS_LOW).astype(np.float32)
@@ -90,9 +93,19 @@ class Coords3DEnv(CTROCT3DEnv):
     def _make_observation_space(self) -> gym.spaces.Box:
         return gym.spaces.Box(OBS_LOW, -OBS_LOW, dtype=np.float32)
 
+    bench_observable = True
+
     def _observe(self, m: Measurement, errors: Errors) -> np.ndarray:
-        return coords3d_observation(self, m.tracked, self.target, errors.tracked_um,
-                                    m.track.score)
+        return self.observe_tracker(self.task, self.config, m.tracked, self.target,
+                                    errors.tracked_um, m.track.score, None)
+
+    @classmethod
+    def observe_tracker(cls, task: PositioningTask, config: EnvConfig, tracked_px: np.ndarray,
+                        target_px: np.ndarray, tracked_error_um: np.ndarray, score: float,
+                        image: np.ndarray | None = None) -> np.ndarray:
+        """As the plane's (:meth:`CTROCTEnv.observe_tracker`), with the tracked tip and the
+        target [x_px, y_px, z_m] and the error per axis (µm)."""
+        return coords3d_observation(task, tracked_px, target_px, tracked_error_um, score)
 
 
 class Goal3DEnv(CTROCT3DEnv):
@@ -116,11 +129,11 @@ class Goal3DEnv(CTROCT3DEnv):
         return gym.spaces.Dict({"observation": obs, "achieved_goal": goal, "desired_goal": goal})
 
     def _observe(self, m: Measurement, errors: Errors) -> dict[str, np.ndarray]:
-        tip = np.clip(normalized(self, m.tracked), -1, 1).astype(np.float32)
+        tip = np.clip(normalized(self.task, m.tracked), -1, 1).astype(np.float32)
         return {
             "observation": np.append(tip, np.float32(np.clip(m.track.score, -1, 1))),
             "achieved_goal": tip,
-            "desired_goal": np.clip(normalized(self, self.target), -1, 1).astype(np.float32),
+            "desired_goal": np.clip(normalized(self.task, self.target), -1, 1).astype(np.float32),
         }
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray,
