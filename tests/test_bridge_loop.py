@@ -38,17 +38,19 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def env_episode(env_id: str, policy, seed: int) -> dict:
-    """The in-process episode: tracked tips, actions, end, true final error."""
+    """The in-process episode: tracked tips, actions, end, true final error (a volume's tips
+    and target with their z)."""
     env = gym.make(env_id)
     obs, info = env.reset(seed=seed)
-    out = {"tracked": [info["tracked_px"]], "actions": [], "target": info["target_px"]}
+    tip, goal = ("tracked", "target") if env.unwrapped.volume else ("tracked_px", "target_px")
+    out = {"tracked": [info[tip]], "actions": [], "target": info[goal]}
     start = True
     while True:
         action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
         start = False
         obs, _, terminated, truncated, info = env.step(action)
         out["actions"].append(np.clip(np.asarray(action, dtype=np.float64), -1, 1))
-        out["tracked"].append(info["tracked_px"])
+        out["tracked"].append(info[tip])
         if terminated or truncated:
             return {**out, "reason": info.get("reason", "max_iterations"),
                     "error_um": info["error_um"], "steps": len(out["actions"])}  # fmt: skip
@@ -95,33 +97,21 @@ def test_a_volume_episode_over_the_bridge_equals_the_3d_env_bit_for_bit() -> Non
 
     env_id = "CTROCT3D-Coords-v1"
     env = gym.make(env_id)
-    obs, info = env.reset(seed=SEED)
-    policy = make_servo("servo3d", env)
-    ref = {"tracked": [info["tracked"]], "actions": []}
-    start = True
-    while True:
-        action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
-        start = False
-        obs, _, terminated, truncated, info = env.step(action)
-        ref["actions"].append(np.clip(np.asarray(action, dtype=np.float64), -1, 1))
-        ref["tracked"].append(info["tracked"])
-        if terminated or truncated:
-            break
+    ref = env_episode(env_id, make_servo("servo3d", env), SEED)
     config = versioned(EnvConfig.of_family(None, volume=True), 1)
     with SimBench(SimBenchConfig(env=config, frame_rate_hz=0, seed=SEED)) as b:
         ctl = Controller(make_servo("servo3d", env), env_id, config, b.robot_address,
                          b.imaging_address, settings=PATIENT)  # fmt: skip
         try:
-            _, first = env.reset(seed=SEED)
-            ep = ctl.run_episode(0, first["target"])
+            ep = ctl.run_episode(0, ref["target"])
         finally:
             ctl.close()
         report = b.end_episode((ep.session, 0))
     tracked = [np.array([r.tracked_x_px, r.tracked_y_px, r.tracked_z_m]) for r in ep.records]
-    assert (ep.reason, ep.iterations) == (info.get("reason", "max_iterations"), len(ref["actions"]))
+    assert (ep.reason, ep.iterations) == (ref["reason"], ref["steps"])
     assert np.array_equal(np.array(tracked), np.array(ref["tracked"]))
     assert np.array_equal(np.array([r.action for r in ep.records[:-1]]), np.array(ref["actions"]))
-    assert report["robot"]["true_error_norm_um"] == pytest.approx(info["error_um"], abs=1e-9)
+    assert report["robot"]["true_error_norm_um"] == pytest.approx(ref["error_um"], abs=1e-9)
 
 
 def test_malformed_and_foreign_datagrams_are_counted_and_the_nodes_go_on(bench: SimBench) -> None:
