@@ -146,10 +146,11 @@ def at_version(observed: str, env_id: str) -> str:
 
 def evaluate3d(policies: list[str] | None = None, episodes: int = 100,
                conditions: tuple[str, ...] = CONDITIONS, env_id: str = ENV_ID,
-               split: str = "test") -> dict[str, Any]:
+               split: str = "test", task: str | None = None) -> dict[str, Any]:
     """Every policy × condition on the same seeds (the first ``episodes`` of ``split``: test,
     validation or tuning); records and summaries (each policy on the id it observes;
-    :func:`check_policies` refuses the rest first)."""
+    :func:`check_policies` refuses the rest first). ``task``: the volume's protocol (``"xyz"``,
+    the default, or ``"x"``, ``"y"``, ``"z"``, ``"xy"``)."""
     names = [n for p in policies for n in p.split(",") if n] if policies else available()
     check_policies(names, env_id)
     for condition in conditions:
@@ -158,11 +159,12 @@ def evaluate3d(policies: list[str] | None = None, episodes: int = 100,
     results: dict[str, dict[str, list]] = {c: {} for c in conditions}
     for condition in conditions:
         for name in names:
-            env = gym.make(at_version(env_id_of(name), env_id), config=env_config(condition))
+            env = gym.make(at_version(env_id_of(name), env_id), config=env_config(condition),
+                           task=task)  # fmt: skip
             results[condition][name] = run_policy(name, env, seeds)
     summary = {c: {n: summarize(r) for n, r in results[c].items()} for c in conditions}
     return {"policies": names, "episodes": episodes, "split": split, "seeds": seeds,
-            "results": results, "summary": summary}  # fmt: skip
+            "task": task or "xyz", "results": results, "summary": summary}  # fmt: skip
 
 
 def measure_claims_3d(folder: Path, episodes: int) -> dict[str, Any]:

@@ -307,20 +307,21 @@ def _evaluate3d(args: argparse.Namespace) -> int:
     from ctr_oct_env.agents.evaluate3d import HEADER, evaluate3d, table
     from ctr_oct_env.evaluation import markdown_table
 
-    unset = {"seeds": None, "task": None, "config": None, "tolerance_um": None, "publish": None,
+    unset = {"seeds": None, "config": None, "tolerance_um": None, "publish": None,
              "per_sample": False}  # fmt: skip
     given = [f"--{k.replace('_', '-')}" for k, v in unset.items() if getattr(args, k) != v]
     if given:
-        raise ValueError(f"the 3-D evaluation takes --policies, --episodes, --split and "
+        raise ValueError(f"the 3-D evaluation takes --policies, --episodes, --split, --task and "
                          f"--nominal-only only (got {' '.join(given)}); publish with "
                          "`ctr-oct bench eval3d --publish`")  # fmt: skip
     if args.episodes < 1:
         raise ValueError("--episodes must be at least 1")
     conditions = ("nominal",) if args.nominal_only else ("nominal", "randomized")
-    result = evaluate3d(args.policies, args.episodes, conditions, args.env, split=args.split)
+    result = evaluate3d(args.policies, args.episodes, conditions, args.env, split=args.split,
+                        task=args.task)  # fmt: skip
     seeds = result["seeds"]
     print(f"{args.split} seeds {seeds[0]}-{seeds[-1]}, {args.episodes} episodes per policy and "
-          "condition\n")  # fmt: skip
+          f"condition, task {result['task']}\n")  # fmt: skip
     for condition, summary in result["summary"].items():
         print(f"{condition}:\n\n{markdown_table(HEADER, table(summary))}")
     return 0
@@ -440,7 +441,9 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         default="test",
         help="the episodes' seed range (ctr_oct_env.seeds): decide on validation, publish test",
     )
-    p.add_argument("--task", default=None, choices=("x", "y", "xy"), help="default: the config's")
+    p.add_argument("--task", default=None, choices=("x", "y", "xy", "z", "xyz"),
+                   help="the protocol (the plane's x, y, xy; a volume's also z, xyz); default: "
+                   "the config's")  # fmt: skip
     p.add_argument("--config", default=None, help="env preset or YAML (default: the built-in)")
     p.add_argument(
         "--tolerance-um",

@@ -1,10 +1,11 @@
 """The positioning task: bring the tracked tip to a target, in the B-scan or in a volume.
 
 :class:`PositioningTask` owns the episode rules of every id, over the axes of its config's
-``task``: ``"x"``, ``"y"``, ``"xy"`` (:class:`TaskConfig`, the paper's plane) or ``"xyz"``
-(:class:`Task3DConfig`, the volume of the 3-D ids); both configs share one set of rule and reward
-fields (:class:`TaskRules`). Every consumer (the envs, the servo's Table II, the evaluation
-harness, the bench bridge) uses the rules from here:
+``task``: ``"x"``, ``"y"``, ``"xy"`` (:class:`TaskConfig`, the paper's plane) or ``"xyz"`` and
+its subsets ``"x"``, ``"y"``, ``"z"``, ``"xy"`` (:class:`Task3DConfig`, the volume of the 3-D
+ids); both configs share one set of rule and reward fields (:class:`TaskRules`). Every consumer
+(the envs, the servo's Table II, the evaluation harness, the bench bridge) uses the rules from
+here:
 
 - **starts and targets** (:meth:`~PositioningTask.sample`): drawn in the 2-DOF task space
   (α3, ρ) around home, kept only where the tip is in the field of view and in the imaged slab;
@@ -21,16 +22,18 @@ harness, the bench bridge) uses the rules from here:
 
 Three protocols in the plane (paper Section V): the target displaced along image X only
 (``"x"``), along image Y only (``"y"``), or anywhere in the plane (``"xy"``); in the volume the
-target is a point anywhere (``"xyz"``), the error has a third axis, the plane's normal (µm).
-In the 1-D protocols only the error along the tested axis counts, for the reward, for success
-and for the servo's stop test, as in Table II. Image X and Y have different pixel sizes (6.0 and
-10.1 µm/px by default).
+target is a point anywhere (``"xyz"``), the error has a third axis, the plane's normal (µm), and
+the same protocols restrict it to the named axes (``"x"``, ``"y"``, ``"z"``, ``"xy"``: the
+target is the start moved along those axes only, to where a reachable configuration's tip is).
+In a protocol that tests fewer axes only the error along the tested ones counts, for the reward,
+for success and for the servo's stop test, as in Table II. Image X and Y have different pixel
+sizes (6.0 and 10.1 µm/px by default).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -44,7 +47,9 @@ if TYPE_CHECKING:
     from ctr_oct_env.simulator import Measurement, Simulator
 
 TaskName = Literal["x", "y", "xy"]
-TASKS: tuple[TaskName, ...] = ("x", "y", "xy")  # the plane's protocols; the volume's is "xyz"
+TASKS: tuple[TaskName, ...] = ("x", "y", "xy")  # the plane's protocols
+VolumeTaskName = Literal["x", "y", "z", "xy", "xyz"]
+VOLUME_TASKS: tuple[VolumeTaskName, ...] = ("xyz", "x", "y", "z", "xy")  # the volume's
 
 REACHED = "reached"
 LOST = "lost"
@@ -110,13 +115,13 @@ class TaskRules(StrictModel):
             )
         return self
 
+    AXES: ClassVar[str] = "xy"  # the error's axes: image X, Y (and the plane normal z)
+
     @property
     def axis_mask(self) -> np.ndarray:
         """Which axes count in the error: image (X, Y), and the plane normal in a volume."""
         task = self.task  # type: ignore[attr-defined]
-        if task == "xyz":
-            return np.ones(3, dtype=bool)
-        return np.array([task != "y", task != "x"], dtype=bool)
+        return np.array([axis in task for axis in self.AXES], dtype=bool)
 
 
 class TaskConfig(TaskRules):
@@ -141,7 +146,9 @@ class Task3DConfig(TaskRules):
     contact: a fiber pressed into a sample would deform it, and the renderer would draw the
     fiber through it)."""
 
-    task: Literal["xyz"] = "xyz"
+    AXES: ClassVar[str] = "xyz"
+
+    task: VolumeTaskName = "xyz"
     tip_range_um: float = Field(900.0, gt=0, description="input ranges: this tip motion at home")
     max_rotary_range_rad: float = Field(0.35, gt=0, description="cap of an angle's range, rad")
     max_linear_range_m: float = Field(15e-3, gt=0, description="cap of a translation's range, m")
@@ -226,8 +233,6 @@ class PositioningTask:
         [x_px, y_px] or [x_px, y_px, z_m]; batched over leading axes."""
         n = self._axes
         diff = np.asarray(point, dtype=np.float64)[..., :n] - np.asarray(target)[..., :n]
-        if self.volume:
-            return diff * self.scale_um
         return diff * self.scale_um * self._mask
 
     def errors(self, m: Measurement, target: np.ndarray) -> Errors:
@@ -324,11 +329,13 @@ class PositioningTask:
         half = self.input_ranges(sim, joints) if half is None else half
         home = np.zeros(joints.k)
         start_u, start_tip, q_start = self._draw(sim, joints, rng, half, home, None, surface_px)
-        # the plane's 1-D protocols redraw the input of the tested axis only
-        free = {"x": (False, True), "y": (True, False)}.get(cfg.task)
+        # the plane's 1-D protocols redraw the input of the tested axis only (α3 moves the tip
+        # along Y, ρ along X); a volume's redraws every input and keeps the tested axes' part
+        free = None if self.volume else {"x": (False, True), "y": (True, False)}.get(cfg.task)
         for _ in range(cfg.max_tries):
             _, tip, _ = self._draw(sim, joints, rng, half, start_u, free, surface_px)
-            target = tip if self.volume else np.where(self._mask, tip[:2], start_tip[:2])
+            # the untested axes keep the start's coordinates (they do not count in the error)
+            target = np.where(self._mask, tip[:self._axes], start_tip[:self._axes])
             if np.linalg.norm(self.error_um(start_tip, target)) >= cfg.min_target_distance_um:
                 return q_start, target
         raise NoStartFound(

@@ -182,8 +182,12 @@ def test_one_config_for_both_families_refuses_a_mixed_one() -> None:
     assert isinstance(plane.task, TaskConfig) and not plane.volume
     assert isinstance(volume.task, Task3DConfig) and volume.task.tolerance_um == 10.0
     assert volume.joints.step is None and volume.volume
-    with pytest.raises(ConfigError, match=r"task\.task='xy' is a plane's protocol"):
-        EnvConfig(sim={"volume": {}}, task={"task": "xy"})
+    with pytest.raises(ConfigError, match=r"task is a TaskConfig \(task\.task='xy'\), the plane's"):
+        EnvConfig(sim={"volume": {}}, task=TaskConfig(task="xy"))
+    with pytest.raises(ConfigError, match=r"task is a Task3DConfig \(task\.task='z'\), the volume"):
+        EnvConfig(task={"task": "z"})
+    assert EnvConfig(sim={"volume": {}}, task={"task": "xy"}).task.axis_mask.tolist() == [
+        True, True, False]  # a volume's "xy": its protocol, not the plane's
     with pytest.raises(ConfigError, match="needs a volume config, got a plane"):
         gym.make("CTROCT3D-Coords-v1", config=plane)
     with pytest.raises(ConfigError, match="needs a plane config, got a volume"):
@@ -296,3 +300,29 @@ def test_native_vector_env_with_the_bench_time_cost_gives_the_wrapped_single_env
         obs_d, r_d, done_d, _ = dummy.step(actions)
         assert np.array_equal(obs_n, obs_d) and np.array_equal(done_n, done_d)
         np.testing.assert_allclose(r_n, r_d, rtol=0, atol=1e-5)  # float32 rewards of the adapter
+
+
+@pytest.mark.parametrize("task", ["x", "y", "z", "xy"])
+def test_the_volumes_protocols_test_only_their_axes(task: str) -> None:
+    """``task="x"`` etc. in a volume: the target moves along the named axes only, and only
+    their error counts (observation, reward, success), as in the plane's 1-D protocols."""
+    mask = np.array([axis in task for axis in "xyz"])
+    coords = gym.make("CTROCT3D-Coords-v1", task=task)
+    goal = gym.make("CTROCT3D-Goal-v1", task=task)
+    for seed in range(3):
+        obs, info = coords.reset(seed=seed)
+        goal.reset(seed=seed)
+        assert np.all(info["error_xyz_um"][~mask] == 0)
+        assert np.all(info["tracked_error_xyz_um"][~mask] == 0)
+        assert np.all(obs[6:9][~mask] == 0) and np.all(obs[9:12][~mask] == 0)
+        assert np.linalg.norm(info["error_xyz_um"]) >= 100.0  # moved along the tested axes
+        rng = np.random.default_rng(seed)
+        for _ in range(3):
+            a = rng.uniform(-1, 1, 3).astype(np.float32)
+            obs, r_c, _, _, info = coords.step(a)
+            _, r_g, *_ = goal.step(a)
+            assert np.all(info["error_xyz_um"][~mask] == 0)
+            assert r_g == pytest.approx(r_c, abs=1e-4)  # the Goal id's reward masks them too
+    assert gym.make("CTROCT3D-Coords-v1").unwrapped.config.task.task == "xyz"
+    with pytest.raises(ConfigError, match="Input should be"):
+        gym.make("CTROCT3D-Coords-v1", task="q")

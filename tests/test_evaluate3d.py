@@ -62,7 +62,7 @@ def test_ctr_oct_evaluate_runs_the_3d_protocol_and_refuses_2d_options(capsys) ->
         (["--env", "CTROCT3D-Goal-v1"],
          "policy 'servo3d' observes CTROCT3D-Coords-v1, not CTROCT3D-Goal-v1"),
         (["--env", "CTROCT3D-Coords-v1", "--seeds", "3"],
-         "takes --policies, --episodes, --split and"),
+         "takes --policies, --episodes, --split, --task and"),
     ],
 )  # fmt: skip
 def test_the_3d_evaluation_refuses_what_it_cannot_run_in_one_line(argv, message, capsys) -> None:
@@ -71,6 +71,17 @@ def test_the_3d_evaluation_refuses_what_it_cannot_run_in_one_line(argv, message,
     assert cli.main(["evaluate", *argv, "--episodes", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
+
+
+def test_the_3d_evaluation_runs_a_volume_protocol(capsys) -> None:
+    from ctr_oct_env import cli
+
+    argv = ["evaluate", "--env", ev.ENV_ID, "--policies", "servo3d-fast", "--episodes", "2",
+            "--nominal-only", "--task", "x", "--split", "validation"]
+    assert cli.main(argv) == 0
+    assert "task x" in capsys.readouterr().out
+    assert cli.main(["evaluate", "--env", "CTROCT-Coords-v1", "--task", "z"]) == 2
+    assert "Input should be 'x', 'y' or 'xy' (got 'z')" in capsys.readouterr().err
 
 
 def test_the_3d_evaluation_takes_nominal_only(capsys) -> None:

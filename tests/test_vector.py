@@ -83,8 +83,8 @@ def test_native_3d_vector_env_ends_one_episode_on_a_solver_failure() -> None:
     o, r, term, _, _ = single.step(actions[1])
     assert_same(obs[1], o)
     assert rewards[1] == r and term
-    with pytest.raises(ValueError, match="the 3-D ids take no task"):
-        native("CTROCT3D-Coords-v0", 2, task="xy")
+    with pytest.raises(ValueError, match="Input should be 'x', 'y', 'z', 'xy' or 'xyz'"):
+        native("CTROCT3D-Coords-v0", 2, task="q")
     with pytest.raises(ValueError, match=r"actions must have shape \(2, 3\)"):
         vec.step(np.zeros((2, 2), dtype=np.float32))
     vec.close()

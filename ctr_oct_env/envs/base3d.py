@@ -37,14 +37,7 @@ ConfigLike = EnvConfig | Mapping[str, Any] | str | Path | None
 
 class CTROCT3DEnv(CTROCTEnv):
     """Base class of the volume ids (see :class:`~ctr_oct_env.envs.coords3d.Coords3DEnv`): the
-    one env base on a volume's :class:`EnvConfig` (``task`` must be None: the volume's axes are
-    ``"xyz"``)."""
+    one env base on a volume's :class:`EnvConfig` (``task``: the protocol, ``"xyz"`` by
+    default, or ``"x"``, ``"y"``, ``"z"``, ``"xy"``)."""
 
     volume_family: ClassVar[bool] = True
-
-    def __init__(self, config: ConfigLike = None, task: str | None = None,
-                 render_mode: str | None = None, version: int = 0) -> None:
-        if task is not None:
-            raise ValueError(f"task={task!r}: the 3-D ids take no task (their joints and "
-                             "tolerance are set in config)")
-        super().__init__(config, render_mode=render_mode, version=version)

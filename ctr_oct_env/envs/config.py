@@ -6,14 +6,30 @@ import warnings
 from collections.abc import Mapping
 from typing import Annotated, Any, ClassVar
 
-from pydantic import Field, model_validator
+from pydantic import Discriminator, Field, Tag, model_validator
 
 from ctr_oct_env.config import ConfigError, StrictModel
 from ctr_oct_env.joints import JointSetConfig, paper_inputs, volume_inputs
 from ctr_oct_env.kinematics import RobotConfig
 from ctr_oct_env.randomization import RandomizationConfig
 from ctr_oct_env.simulator import SimConfig
-from ctr_oct_env.tasks import TASKS, Task3DConfig, TaskConfig, TaskRules
+from ctr_oct_env.tasks import TASKS, VOLUME_TASKS, Task3DConfig, TaskConfig, TaskRules
+
+# a key only the volume's task has: the family's defaults put it in a volume's task mapping, so
+# that its protocols "x", "y", "xy" (also the plane's names) are read as the volume's
+_VOLUME_KEY = "volume_half_um"
+
+
+def _task_family(value: Any) -> str:
+    """The task config's family: a Task3DConfig, or a mapping with a volume-only key or a
+    volume-only protocol, is the volume's."""
+    if isinstance(value, TaskRules):
+        return "volume" if isinstance(value, Task3DConfig) else "plane"
+    if isinstance(value, Mapping):
+        volume_only = set(Task3DConfig.model_fields) - set(TaskConfig.model_fields)
+        if value.get("task") in ("xyz", "z") or volume_only & set(value):
+            return "volume"
+    return "plane"
 
 
 class EnvConfig(StrictModel):
@@ -23,7 +39,8 @@ class EnvConfig(StrictModel):
     when it is left out, :meth:`of_family`).
 
     ``task`` is the family's: :class:`~ctr_oct_env.tasks.TaskConfig` (protocols ``x``, ``y``,
-    ``xy``) in the plane, :class:`~ctr_oct_env.tasks.Task3DConfig` (``xyz``) in a volume.
+    ``xy``) in the plane, :class:`~ctr_oct_env.tasks.Task3DConfig` (``xyz``, and ``x``, ``y``,
+    ``z``, ``xy``) in a volume.
 
     ``joints`` are the actuated inputs and their ``step``, each input's increment at |a| = 1. In
     the plane they are the paper's (α3, ρ2 = ρ3) with steps (0.05 rad, 100 µm), which move the
@@ -48,9 +65,10 @@ class EnvConfig(StrictModel):
     preset_kind: ClassVar[str] = "env"  # presets: configs/env_<name>.yaml (a volume's: env3d_)
 
     sim: SimConfig = Field(default_factory=SimConfig)
-    task: Annotated[TaskConfig | Task3DConfig, Field(discriminator="task")] = Field(
-        default_factory=TaskConfig
-    )
+    task: Annotated[
+        Annotated[TaskConfig, Tag("plane")] | Annotated[Task3DConfig, Tag("volume")],
+        Discriminator(_task_family),
+    ] = Field(default_factory=TaskConfig)
     randomization: RandomizationConfig = Field(default_factory=RandomizationConfig)
     joints: JointSetConfig = Field(
         default_factory=JointSetConfig,
@@ -107,10 +125,11 @@ class EnvConfig(StrictModel):
         sim = data.get("sim")
         volume = (sim.volume if isinstance(sim, SimConfig) else (sim or {}).get("volume"))
         task = data.get("task")
-        if isinstance(task, TaskRules):
-            task = task.model_dump()
-        task = dict(task or {})
-        task.setdefault("task", "xyz" if volume is not None else "xy")
+        if not isinstance(task, TaskRules):  # a task config object keeps its family
+            task = dict(task or {})
+            task.setdefault("task", "xyz" if volume is not None else "xy")
+            if volume is not None:
+                task.setdefault(_VOLUME_KEY, Task3DConfig.model_fields[_VOLUME_KEY].default)
         data["task"] = task
         n_tubes = _tube_count(data.get("sim"))
         if volume is None:
@@ -122,10 +141,12 @@ class EnvConfig(StrictModel):
     @model_validator(mode="after")
     def _one_family(self) -> EnvConfig:
         if self.volume != isinstance(self.task, Task3DConfig):
+            kind = type(self.task).__name__
             raise ValueError(
-                f"task.task={self.task.task!r} is a {'volume' if not self.volume else 'plane'}'s"
-                f" protocol, but sim.volume is {self.sim.volume}: the plane's protocols are "
-                f"{list(TASKS)}, the volume's 'xyz'"
+                f"task is a {kind} (task.task={self.task.task!r}), the "
+                f"{'volume' if not self.volume else 'plane'}'s, but sim.volume is "
+                f"{self.sim.volume}: a plane's task is a TaskConfig (protocols {list(TASKS)}), "
+                f"a volume's a Task3DConfig ({list(VOLUME_TASKS)})"
             )
         if not self.volume:
             paper = paper_inputs(self.sim.robot.n_tubes)

@@ -76,7 +76,10 @@ class Coords3DEnv(CTROCT3DEnv):
     episode's sample (no contact model), ≥ ``min_target_distance_um`` apart; the template is
     taken at the start: ``-v0`` in the slice through the true tip, ``-v1`` in the slice at the
     depth a search C-scan at the clicked (x, y) finds (its time charged to the episode; a search
-    that sees no fiber starts the tracker lost, ``info["search_found"]``).
+    that sees no fiber starts the tracker lost, ``info["search_found"]``). The protocol
+    ``task="xyz"`` (default) moves the target anywhere; ``"x"``, ``"y"``, ``"z"`` or ``"xy"``
+    move it along those axes only (the others keep the start's), and only their error counts
+    (observation, reward, ends, success), as the plane's 1-D protocols do.
 
     ## Episode End
     Terminated when the tracked 3-D error is within ξ (``"reached"``), on a lost track
@@ -88,6 +91,12 @@ class Coords3DEnv(CTROCT3DEnv):
     ``tracked``, ``target`` ([x_px, y_px, z_m]), ``score``, ``q``, ``bench_s`` (this
     iteration's stage motion + acquisition on the instrument, s), ``imaging_s``, ``motion_s``,
     ``episode_bench_s``, ``search_found``, ``failure``, and ``reason`` on an end.
+
+    ## Arguments
+    ``gym.make("CTROCT3D-Coords-v1", config=None, task=None, render_mode=None)``: ``config`` an
+    :class:`~ctr_oct_env.envs.EnvConfig` of a volume (a mapping, a preset ``"default"`` /
+    ``"randomized"`` of ``configs/env3d_*.yaml`` or a YAML path); ``task`` overrides
+    ``config.task.task`` (``"xyz"``, ``"x"``, ``"y"``, ``"z"``, ``"xy"``).
     """
 
     def _make_observation_space(self) -> gym.spaces.Box:
@@ -142,8 +151,9 @@ class Goal3DEnv(CTROCT3DEnv):
         half_um = np.array([self.width_px / 2.0 * self.task.scale_um[0],
                             self.height_px / 2.0 * self.task.scale_um[1],
                             self.config.task.volume_half_um])  # fmt: skip
+        # the protocol's untested axes do not count, as in the error
         d = (np.asarray(achieved_goal, dtype=np.float64)
-             - np.asarray(desired_goal, dtype=np.float64)) * half_um  # fmt: skip
+             - np.asarray(desired_goal, dtype=np.float64)) * half_um * self.task.config.axis_mask
         e = np.linalg.norm(d, axis=-1)
         if info is None:
             failed = np.zeros(e.shape, dtype=bool)
