@@ -51,7 +51,7 @@ DEFAULT_SPEC = "default"
 RETRIES = 1
 SPEC_KEYS = ("name", "agents", "seeds", "tasks", "episodes", "conditions", "servos", "tolerance_um",
              "eval_config", "description")  # fmt: skip
-AGENT_KEYS = ("name", "algo", "env", "config", "env_config", "timesteps")
+AGENT_KEYS = ("name", "algo", "env", "config", "env_config", "timesteps", "train_tolerance_um")
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,9 @@ class AgentEntry:
     # the env config it trains on (None: its training config's), e.g. "calibration:calibrated"
     # (ctr_oct_env.calibration.transfer), a preset name or a YAML path
     env_config: str | None = None
+    # the ξ it trains at, µm, when it differs from the spec's tolerance_um (evaluation's): an
+    # agent that aims inside the stopping radius (None: the spec's, else its config's)
+    train_tolerance_um: float | None = None
 
 
 @dataclass
@@ -165,6 +168,7 @@ def load_spec(
             config=raw.get("config"),
             timesteps=timesteps if timesteps is not None else raw.get("timesteps"),
             env_config=raw.get("env_config"),
+            train_tolerance_um=raw.get("train_tolerance_um"),
         )
         if entry.algo not in ALGOS:
             raise ValueError(f"{where}: agents[{i}]: unknown algo {entry.algo!r}; use {ALGOS}")
@@ -227,9 +231,12 @@ def _check_spec(spec: Spec, where: str, servos: dict[str, Any]) -> None:
     bad = [s for s in spec.servos if s not in servos]
     if bad:
         raise ValueError(f"{where}: unknown servo(s) {bad}; choose from {list(servos)}")
-    tol = spec.tolerance_um
-    if tol is not None and (isinstance(tol, bool) or not isinstance(tol, int | float) or tol <= 0):
-        raise ValueError(f"{where}: tolerance_um must be a positive number of µm, got {tol!r}")
+    tols = [("tolerance_um", spec.tolerance_um)] + [
+        (f"agent {a.name!r}: train_tolerance_um", a.train_tolerance_um) for a in spec.agents]
+    for key, tol in tols:
+        if tol is not None and (isinstance(tol, bool) or not isinstance(tol, int | float)
+                                or tol <= 0):
+            raise ValueError(f"{where}: {key} must be a positive number of µm, got {tol!r}")
 
 
 def runs(spec: Spec) -> list[Run]:
@@ -244,9 +251,10 @@ def runs(spec: Spec) -> list[Run]:
                 cfg.env_kwargs = {**cfg.env_kwargs, "task": task}
                 if agent.env_config is not None:
                     cfg.env_kwargs["config"] = resolve_config(agent.env_config)
-                if spec.tolerance_um is not None:
+                train_tol = agent.train_tolerance_um or spec.tolerance_um
+                if train_tol is not None:
                     cfg.env_kwargs["config"] = _at_tolerance(cfg.env_kwargs.get("config"),
-                                                             spec.tolerance_um, agent.name)
+                                                             train_tol, agent.name)
                 cfg.eval_freq = min(cfg.eval_freq, cfg.n_timesteps)
                 short = short_name(agent.env)
                 run_id = f"{agent.name}_{short}_{task}_s{seed}"

@@ -325,6 +325,16 @@ def test_the_precision_spec_trains_and_evaluates_everyone_at_its_tolerance(tmp_p
     finer = benchmark.runs(benchmark.load_spec("precision_5um"))  # its ξ replaces the configs'
     assert {r.config["env_kwargs"]["config"]["task"]["tolerance_um"] for r in finer} == {5}
     assert {r.tolerance_um for r in finer} == {5}
+    # an agent may train at another ξ than the spec evaluates at (one that aims inside it)
+    file = tmp_path / "margin.yaml"
+    file.write_text(yaml.safe_dump({"agents": [{"algo": "ppo", "train_tolerance_um": 5}],
+                                    "tolerance_um": 10, "seeds": [0]}))  # fmt: skip
+    (margin,) = benchmark.runs(benchmark.load_spec(str(file)))
+    assert margin.config["env_kwargs"]["config"]["task"]["tolerance_um"] == 5
+    assert margin.tolerance_um == 10
+    file.write_text(yaml.safe_dump({"agents": [{"algo": "ppo", "train_tolerance_um": 0}]}))
+    with pytest.raises(ValueError, match="agent 'ppo': train_tolerance_um must be a positive"):
+        benchmark.load_spec(str(file))
 
 
 def test_the_transfer_spec_trains_on_the_calibrated_simulator_and_evaluates_on_the_bench() -> None:
@@ -334,10 +344,12 @@ def test_the_transfer_spec_trains_on_the_calibrated_simulator_and_evaluates_on_t
     spec = benchmark.load_spec("transfer")
     assert spec.eval_config == "calibration:bench" and spec.conditions == ["nominal"]
     runs = benchmark.runs(spec)
-    assert len(runs) == 15 and {r.eval_config for r in runs} == {"calibration:bench"}
+    assert len(runs) == 30 and {r.eval_config for r in runs} == {"calibration:bench"}
     bench, calibrated = resolve("calibration:bench"), resolve("calibration:calibrated")
     trained_on = {r.agent: r.config["env_kwargs"].get("config") for r in runs}
-    assert trained_on == {"ppo-nominal": None, "ppo-calibrated": calibrated, "ppo-bench": bench}
+    assert trained_on == {f"{algo}-{on}": config for algo in ("ppo", "sac")
+                          for on, config in (("nominal", None), ("calibrated", calibrated),
+                                             ("bench", bench))}  # fmt: skip
     nominal = EnvConfig()
     for config in (bench, calibrated):  # another robot and probe than the nominal, same task
         loaded = EnvConfig.from_any(config)
