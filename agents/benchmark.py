@@ -108,7 +108,8 @@ class Run:
         """What makes two runs the same run (its config and protocol), as a short hash."""
         # fields added since runs were first recorded count only when set, so a finished run of
         # an older version is still found (resumable) as long as it did not use them
-        config = {k: v for k, v in self.config.items() if not (k == "residual" and v is None)}
+        config = {k: v for k, v in self.config.items()
+                  if not (k in ("residual", "finish") and v is None)}
         protocol = {"config": config, "episodes": self.episodes, "conditions": self.conditions}
         if self.tolerance_um is not None:
             protocol["tolerance_um"] = self.tolerance_um

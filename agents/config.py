@@ -55,6 +55,7 @@ RUN_KEYS = (  # the ctr_oct block; env_kwargs and wrapper are read there too (ol
     "checkpoint_freq",
     "vec_env",
     "residual",
+    "finish",
 )
 
 # Seed ranges: ctr_oct_env.seeds (training seed < EVAL_CALLBACK_SEED_OFFSET, checkpoint
@@ -82,6 +83,7 @@ class TrainConfig:
     checkpoint_freq: int = 25_000  # in total env steps
     vec_env: str = "native"  # "native" (batched), "subproc" or "dummy"
     residual: dict[str, Any] | None = None  # the agent as the servo's residual (agents.residual)
+    finish: dict[str, Any] | None = None  # evaluated with the Jacobian finisher (agents.finish)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -172,6 +174,28 @@ def _parse_normalize(value: Any) -> dict[str, Any] | None:
     return dict(value)
 
 
+def _hybrid_blocks(cfg: TrainConfig, env_id: str, file: Any) -> None:
+    """Validate the ``residual`` and ``finish`` blocks (each a Coords agent's, not both)."""
+    from ctr_oct_env.agents.finish import finish_settings
+    from ctr_oct_env.agents.residual import residual_settings
+
+    blocks = {"residual": (residual_settings, "a residual agent acts on the servo of "
+                                              "CTROCT-Coords"),
+              "finish": (finish_settings, "the finisher acts on a CTROCT-Coords agent's own "
+                                          "moves")}  # fmt: skip
+    given = [k for k in blocks if getattr(cfg, k) is not None]
+    if len(given) > 1:
+        raise ValueError(f"{file}: residual and finish are two kinds of agent: give one")
+    for key in given:
+        settings, what = blocks[key]
+        if family(env_id) != "CTROCT-Coords":
+            raise ValueError(f"{file}: {what}, not {env_id}")
+        try:
+            setattr(cfg, key, settings(getattr(cfg, key)))
+        except ValueError as err:
+            raise ValueError(f"{file}: {err}") from None
+
+
 def load_config(
     algo: str, env_id: str, path: str | Path | None = None, **overrides: Any
 ) -> TrainConfig:
@@ -222,16 +246,7 @@ def load_config(
         cfg.wrapper = wrapper_path(cfg.wrapper)
     except ValueError as err:
         raise ValueError(f"{file}: {err}") from None
-    if cfg.residual is not None:
-        from ctr_oct_env.agents.residual import residual_settings
-
-        if family(env_id) != "CTROCT-Coords":
-            raise ValueError(f"{file}: a residual agent acts on the servo of CTROCT-Coords, "
-                             f"not {env_id}")  # fmt: skip
-        try:
-            cfg.residual = residual_settings(cfg.residual)
-        except ValueError as err:
-            raise ValueError(f"{file}: {err}") from None
+    _hybrid_blocks(cfg, env_id, file)
     if cfg.vec_env not in VEC_ENVS:
         raise ValueError(f"{file}: vec_env must be one of {VEC_ENVS}, not {cfg.vec_env!r}")
     if not 0 <= cfg.seed < EVAL_CALLBACK_SEED_OFFSET:

@@ -301,4 +301,9 @@ def build_policy(spec: PolicySpec, env: gym.Env) -> Any:
         from ctr_oct_env.agents.residual import ResidualPolicy
 
         return ResidualPolicy(AgentPolicy(model, normalizer), env, residual)
+    finish = (spec.meta.get("config") or {}).get("finish")
+    if finish is not None:  # the agent approaches, a Jacobian of its own moves finishes
+        from ctr_oct_env.agents.finish import JacobianFinish
+
+        return JacobianFinish(AgentPolicy(model, normalizer), env, finish)
     return AgentPolicy(model, normalizer)

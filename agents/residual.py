@@ -30,6 +30,14 @@ from ctr_oct_env.baselines.servos import SERVOS, make_servo
 RESIDUAL_DEFAULTS: dict[str, Any] = {"servo": "servo-tuned", "scale": 0.5}
 
 
+def rows(observation: Any, episode_start: Any) -> tuple[np.ndarray, np.ndarray | None, bool]:
+    """A policy's input as rows: (observations (n, d) float32, episode starts (n,) or None,
+    whether one observation came without a batch axis)."""
+    obs = np.asarray(observation, np.float32)
+    starts = None if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
+    return obs.reshape(-1, obs.shape[-1]), starts, obs.ndim == 1
+
+
 def residual_settings(block: Any) -> dict[str, Any]:
     """A config's ``residual`` block with its defaults, validated (ValueError naming the key)."""
     if not isinstance(block, dict):
@@ -105,10 +113,7 @@ class ResidualPolicy:
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:  # fmt: skip
-        obs = np.asarray(observation, np.float32)
-        single = obs.ndim == 1
-        batch = obs.reshape(-1, obs.shape[-1])
-        starts = None if episode_start is None else np.asarray(episode_start, bool).reshape(-1)
+        batch, starts, single = rows(observation, episode_start)
         seen = self.core.observe(batch, starts)  # None: every controller goes on
         correction = np.concatenate([
             np.asarray(self.agent.predict(row[None], deterministic=deterministic)[0]).reshape(1, -1)

@@ -307,9 +307,9 @@ def test_spec_errors_name_the_bad_value(tmp_path) -> None:
 def test_the_precision_spec_trains_and_evaluates_everyone_at_its_tolerance(tmp_path) -> None:
     spec = benchmark.load_spec("precision")
     agents = [a.name for a in spec.agents]
-    assert spec.tolerance_um == 10 and agents == ["ppo", "residual", "tolerance"]
+    assert spec.tolerance_um == 10 and agents == ["ppo", "residual", "tolerance", "finish"]
     runs = benchmark.runs(spec)
-    assert len(runs) == 15 and {r.tolerance_um for r in runs} == {10}
+    assert len(runs) == 20 and {r.tolerance_um for r in runs} == {10}
     for r in runs:  # every agent trains at the spec's ξ, the residual on the tuned servo
         task = r.config["env_kwargs"]["config"]["task"]
         assert task["tolerance_um"] == 10
@@ -317,6 +317,11 @@ def test_the_precision_spec_trains_and_evaluates_everyone_at_its_tolerance(tmp_p
         # the tolerance-conditioned agent draws ξ per episode and is told it
         assert (task.get("tolerance_range_um") == [5, 60]) == (r.agent == "tolerance")
         assert task.get("observe_tolerance", False) == (r.agent == "tolerance")
+        # the finisher's runs train as ppo's (the same config but for the finish block)
+        assert (r.config["finish"] is not None) == (r.agent == "finish")
+    ppo, finish = ([r for r in runs if r.agent == a] for a in ("ppo", "finish"))
+    for a, b in zip(ppo, finish, strict=True):
+        assert {**a.config, "finish": None} == {**b.config, "finish": None}
     # a run of a spec without tolerance_um keeps the fingerprint it had before the field existed
     plain = benchmark.runs(benchmark.load_spec("default"))[0]
     assert plain.tolerance_um is None and "residual" in plain.config
