@@ -197,8 +197,15 @@ def _zip_info(zip_path: Path) -> tuple[str, str]:
     return algo, ("CTROCT-Image-v1" if len(space.get("_shape") or ()) == 3 else SERVO_ENV)
 
 
+FINISHED = "+finish"  # a Coords agent's name or path + this: evaluated with the finisher
+
+
 def resolve_policy(name: str) -> PolicySpec:
-    """A servo variant, a shipped model name, or a path to a model folder / zip."""
+    """A servo variant, a shipped model name, or a path to a model folder / zip; any of the
+    agents + ``"+finish"`` (``ppo+finish``): that agent with the Jacobian finisher at its
+    defaults (:mod:`ctr_oct_env.agents.finish`)."""
+    if name.endswith(FINISHED) and name != FINISHED:
+        return _finished(resolve_policy(name.removesuffix(FINISHED)), name)
     if name in SERVOS:
         return PolicySpec(name, servo_env(name), "servo")
     if name in SHIPPED:
@@ -233,6 +240,19 @@ def resolve_policy(name: str) -> PolicySpec:
         )
     label = name if name in SHIPPED else (folder.name if path.is_dir() else zip_path.stem)
     return PolicySpec(label, meta.get("env_id", SERVO_ENV), "agent", zip_path, meta, stats)
+
+
+def _finished(spec: PolicySpec, name: str) -> PolicySpec:
+    """``spec`` (a Coords agent) evaluated with the finisher at its defaults."""
+    from ctr_oct_env.agents.finish import FINISH_DEFAULTS
+
+    config = (spec.meta or {}).get("config") or {}
+    if spec.kind != "agent" or family(spec.env_id) != "CTROCT-Coords" or config.get("residual"):
+        raise ValueError(f"policy {name!r}: the finisher acts on a CTROCT-Coords agent's own "
+                         f"moves, not on {spec.name!r} ({spec.kind}, {spec.env_id})")  # fmt: skip
+    finish = config.get("finish") or FINISH_DEFAULTS
+    meta = {**(spec.meta or {}), "config": {**config, "finish": finish}}
+    return PolicySpec(f"{spec.name}{FINISHED}", spec.env_id, "agent", spec.path, meta, spec.stats)
 
 
 def _space_str(space: gym.Space) -> str:

@@ -424,7 +424,8 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="POLICY",
         help="servo, servo-broyden, servo-adaptive, servo-broyden-adaptive, servo-tuned, "
-        "ppo, sac, pixel (shipped) or model folders / zips (a run folder: its final model.zip) "
+        "ppo, sac, pixel (shipped) or model folders / zips (a run folder: its final model.zip); "
+        "a Coords agent + '+finish' (ppo+finish) runs with the Jacobian finisher "
         f"(default: {' '.join(DEFAULT_POLICIES)})",
     )
     p.add_argument("--episodes", type=int, default=100, help="held-out episodes per policy")

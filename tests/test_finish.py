@@ -105,3 +105,19 @@ def test_a_finish_config_trains_as_ppo_and_the_harness_evaluates_it_finished(tmp
     image.write_text(Path(config).read_text().replace("CTROCT-Coords-v1:", "CTROCT-Image-v1:"))
     with pytest.raises(ValueError, match="the finisher acts on a CTROCT-Coords agent"):
         load_config("ppo", "CTROCT-Image-v1", image)
+
+
+def test_any_shipped_coords_agent_runs_finished_by_name() -> None:
+    from ctr_oct_env.agents.loading import build_policy, resolve_policy
+    from ctr_oct_env.evaluation import run_episode
+
+    spec = resolve_policy("ppo+finish")
+    assert spec.name == "ppo+finish" and spec.meta["config"]["finish"] == FINISH_DEFAULTS
+    assert resolve_policy("ppo").meta["config"].get("finish") is None  # the shipped one untouched
+    env = gym.make(ENV)
+    policy = build_policy(spec, env)
+    assert isinstance(policy, JacobianFinish)
+    assert run_episode(env, policy, 2_000_000).steps >= 1
+    for other in ("servo-tuned+finish", "pixel+finish"):
+        with pytest.raises(ValueError, match="the finisher acts on a CTROCT-Coords agent"):
+            resolve_policy(other)
