@@ -1,15 +1,15 @@
 """``ctr-oct bench tolerance``: success against the tolerance ξ, 5-60 µm, across training seeds.
 
 Every finished run of the precision benchmark (``ctr-oct benchmark --spec precision``, folder
-``reports/benchmark_precision``: PPO and the residual PPO trained at ξ = 10 µm, the
-tolerance-conditioned PPO trained over 5-60 µm and told ξ; five training seeds each, each run's
-best model as the benchmark evaluates it) and both servos, run at each ξ of
-:data:`TOLERANCES_UM` on the same held-out episodes (test seeds, nominal simulator, task xy):
-the env stops at that ξ and judges success by it. Per policy and ξ: success IQM over its runs
-with a 95 % percentile-bootstrap interval over runs (the benchmark's estimator, with one task;
-computed here with a seeded generator, so a rerun prints the same figures), and the median over
-runs of each run's median final error. A servo is one deterministic run; an agent trained at one ξ
-is not told another, the tolerance-conditioned one is.
+``reports/benchmark_precision``: PPO, the residual PPO and PPO with the Jacobian finisher
+trained at ξ = 10 µm, the tolerance-conditioned PPO trained over 5-60 µm and told ξ; five
+training seeds each, each run's best model as the benchmark evaluates it) and both servos, run
+at each ξ of :data:`TOLERANCES_UM` on the same held-out episodes (test seeds, nominal simulator,
+task xy): the env stops at that ξ and judges success by it. Per policy and ξ: success IQM over
+its runs with a 95 % percentile-bootstrap interval over runs (the benchmark's estimator, with
+one task; computed here with a seeded generator, so a rerun prints the same figures), and the
+median over runs of each run's median final error. A servo is one deterministic run; an agent
+trained at one ξ is not told another, the tolerance-conditioned one is.
 """
 
 from __future__ import annotations
@@ -134,6 +134,7 @@ def publish(fig: dict[str, Any]) -> dict[str, str]:
             "Each cell: success % (IQM over runs [95 % percentile-bootstrap interval over runs, "
             f"{REPS} resamples]; a servo is one run) and, in brackets, the median over runs "
             "of the median final error. "
-            "ppo and residual were trained at ξ = 10 µm and are not told another ξ; tolerance "
-            "was trained over 5-60 µm and is told the cell's ξ.\n\n")
+            "ppo, residual and finish were trained at ξ = 10 µm and are not told another ξ "
+            "(finish runs with the Jacobian finisher); tolerance was trained over 5-60 µm and "
+            "is told the cell's ξ.\n\n")
     return {"benchmark_tolerance_curve": text + markdown_table(*_rows(fig))}
