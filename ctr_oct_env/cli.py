@@ -801,6 +801,9 @@ def _bridge_run(args: argparse.Namespace) -> int:
 
 
 def _add_bridge(sub: argparse._SubParsersAction) -> None:
+    from ctr_oct_env.registration import PLANE_IDS, VOLUME_IDS
+
+    bench_ids = PLANE_IDS + VOLUME_IDS
     p = sub.add_parser(
         "bridge",
         help="run a policy against a bench over UDP, or start the simulated bench",
@@ -828,8 +831,9 @@ def _add_bridge(sub: argparse._SubParsersAction) -> None:
                      help="B-scans per second (default 25, the device's); 0: one per stage move")
     sim.add_argument("--seed", type=int, default=0, help="episode e starts as env seed SEED + e")
     sim.add_argument("--episodes", type=int, default=None, help="exit after this many episodes")
-    sim.add_argument("--env", default="CTROCT-Coords-v1", metavar="ID",
-                     help="the id whose simulator it runs (a CTROCT3D id: a C-scan bench)")
+    sim.add_argument("--env", default="CTROCT-Coords-v1", metavar="ID", choices=bench_ids,
+                     help="the id whose simulator it runs (a CTROCT3D id: a C-scan bench): "
+                     + ", ".join(bench_ids))  # fmt: skip
     sim.add_argument("--duration", type=float, default=None, help="exit after this many s")
     run = modes.add_parser(
         "run",

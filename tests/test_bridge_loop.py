@@ -214,6 +214,12 @@ def test_the_bridge_imports_no_torch() -> None:
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 
+def test_a_bench_of_an_unknown_id_is_refused(capsys) -> None:
+    with pytest.raises(SystemExit):  # argparse's choices: exit 2 before any process starts
+        main(["bridge", "sim", "--env", "nope", "--port", "0"])
+    assert "invalid choice: 'nope'" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("argv", "says"),
     [
