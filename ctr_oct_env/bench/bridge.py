@@ -62,9 +62,9 @@ def bench_config(env_id: str, config: Any = None) -> EnvConfig:
     """The env config a bench of ``env_id`` runs: ``config`` (a preset, YAML, mapping or None)
     in the id's family (plane or volume) with the id's version's behaviour."""
     from ctr_oct_env.envs.base import versioned
-    from ctr_oct_env.registration import VOLUME_IDS, family
+    from ctr_oct_env.registration import VOLUME_IDS
 
-    version = int(env_id.rpartition("-v")[2]) if family(env_id) != env_id else 0
+    version = gym.spec(env_id).kwargs["version"]  # registered with every id
     return versioned(EnvConfig.of_family(config, volume=env_id in VOLUME_IDS), version)
 
 

@@ -2,7 +2,7 @@
 
 One iteration is the env's step seen from the bench: a fresh measurement (TIP, and the B-scan
 for an image policy) → the env's observation of it (the env class's
-:meth:`~ctr_oct_env.envs.base.CTROCTEnv.observe_tracker`, what its own steps observe) →
+``observe_tracker``, what its own steps observe, :mod:`ctr_oct_env.envs.base`) →
 ``policy.predict`` → the env's action scaling → the stage limits → one CMD, resent until its
 ACK. The episode ends by the task's rules
 (:meth:`~ctr_oct_env.tasks.PositioningTask.tracked_end_reason`: ``"reached"`` and ``"lost"``),
@@ -66,8 +66,8 @@ from ctr_oct_env.tasks import PositioningTask, is_failure
 
 
 def bench_ids() -> list[str]:
-    """The ids whose observations the bridge builds (their env class is ``bench_observable``)."""
-    return [i for i in PLANE_IDS + VOLUME_IDS if env_class(i).bench_observable]
+    """The ids whose observations the bridge builds (their env class has ``observe_tracker``)."""
+    return [i for i in PLANE_IDS + VOLUME_IDS if hasattr(env_class(i), "observe_tracker")]
 
 
 class ControllerConfig(StrictModel):

@@ -1,8 +1,11 @@
 """The Gymnasium layer shared by every env id: episodes, one step, ends, info and rendering.
 
 Subclasses only say what the agent observes (:meth:`CTROCTEnv._make_observation_space`,
-:meth:`CTROCTEnv._observe`; the plane's ids also :meth:`CTROCTEnv.observe_tracker`, the same
-observation from a bench tracker's outputs, which the bench bridge uses). The physics lives in
+:meth:`CTROCTEnv._observe`). An id whose observation needs no more than a bench tracker's outputs
+also defines the classmethod ``observe_tracker(task, config, tracked, target, tracked_error_um,
+score, image)`` (tracked tip and target in image px, and m out of plane in a volume; the error
+µm per axis; the whole B-scan for an id with ``needs_full_frame``, else None), which its
+``_observe`` uses and the bench bridge calls. The physics lives in
 :class:`~ctr_oct_env.simulator.Simulator`, the episode rules (starts, targets, errors, ends,
 failure, reward, success) in :class:`~ctr_oct_env.tasks.PositioningTask`.
 """
@@ -234,7 +237,6 @@ class CTROCTEnv(MeasuredStep, gym.Env):
     needs_full_frame: ClassVar[bool] = False  # the Image env observes the whole B-scan
     tolerance_task: ClassVar[bool] = False  # the id can draw and observe ξ per episode
     volume_family: ClassVar[bool] = False  # the id acquires C-scans (the CTROCT3D-* ids)
-    bench_observable: ClassVar[bool] = False  # observe_tracker builds its observation
 
     def __init__(self, config: ConfigLike = None, task: str | None = None,
                  render_mode: str | None = None, version: int = 0) -> None:
@@ -274,18 +276,6 @@ class CTROCTEnv(MeasuredStep, gym.Env):
     @abc.abstractmethod
     def _observe(self, m: Measurement, errors: Errors) -> Any:
         """The observation of one measurement (tracker outputs only, never the truth)."""
-
-    @classmethod
-    def observe_tracker(cls, task: PositioningTask, config: EnvConfig, tracked_px: np.ndarray,
-                        target_px: np.ndarray, tracked_error_um: np.ndarray, score: float,
-                        image: np.ndarray | None) -> Any:
-        """The id's observation from what a bench's tracker gives one iteration: the tracked tip
-        and the target (x, y px), the tracked error (µm per axis, ``task.error_um``), the NCC
-        score and the whole B-scan (uint8, for an id with ``needs_full_frame``; else None). The
-        ids with ``bench_observable`` define it (their ``_observe`` is the same function of
-        the same values); the bench bridge's controller calls it."""
-        raise NotImplementedError(f"{cls.__name__} builds its observation from more than a "
-                                  "bench tracker's outputs")
 
     # -- Gymnasium API --
     def reset(

@@ -162,8 +162,6 @@ class CoordsEnv(CTROCTEnv):
     """
 
     tolerance_task = True
-    bench_observable = True
-
     def _make_observation_space(self) -> gym.spaces.Box:
         low = OBS_LOW
         if self.config.task.observe_tolerance:

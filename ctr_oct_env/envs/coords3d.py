@@ -10,6 +10,7 @@ import numpy as np
 
 from ctr_oct_env.envs.base3d import CTROCT3DEnv
 from ctr_oct_env.envs.config import EnvConfig
+from ctr_oct_env.envs.goal import failures
 from ctr_oct_env.simulator import Measurement
 from ctr_oct_env.tasks import Errors, PositioningTask, is_failure
 
@@ -102,8 +103,6 @@ class Coords3DEnv(CTROCT3DEnv):
     def _make_observation_space(self) -> gym.spaces.Box:
         return gym.spaces.Box(OBS_LOW, -OBS_LOW, dtype=np.float32)
 
-    bench_observable = True
-
     def _observe(self, m: Measurement, errors: Errors) -> np.ndarray:
         return self.observe_tracker(self.task, self.config, m.tracked, self.target,
                                     errors.tracked_um, m.track.score, None)
@@ -112,8 +111,8 @@ class Coords3DEnv(CTROCT3DEnv):
     def observe_tracker(cls, task: PositioningTask, config: EnvConfig, tracked_px: np.ndarray,
                         target_px: np.ndarray, tracked_error_um: np.ndarray, score: float,
                         image: np.ndarray | None = None) -> np.ndarray:
-        """As the plane's (:meth:`CTROCTEnv.observe_tracker`), with the tracked tip and the
-        target [x_px, y_px, z_m] and the error per axis (µm)."""
+        """The observation from a bench tracker's outputs (the tracked tip and the target
+        [x_px, y_px, z_m], the error per axis µm, the score; see :mod:`~ctr_oct_env.envs.base`)."""
         return coords3d_observation(task, tracked_px, target_px, tracked_error_um, score)
 
 
@@ -155,12 +154,7 @@ class Goal3DEnv(CTROCT3DEnv):
         d = (np.asarray(achieved_goal, dtype=np.float64)
              - np.asarray(desired_goal, dtype=np.float64)) * half_um * self.task.config.axis_mask
         e = np.linalg.norm(d, axis=-1)
-        if info is None:
-            failed = np.zeros(e.shape, dtype=bool)
-        elif isinstance(info, Mapping):
-            failed = np.full(e.shape, bool(info.get("failure", False)))
-        else:
-            failed = np.array([bool(i.get("failure", False)) for i in info]).reshape(e.shape)
+        failed = failures(info, e.shape)
         return self.task.reward(e if e.ndim else float(e),
                                       failed if e.ndim else bool(failed))
 

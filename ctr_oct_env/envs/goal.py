@@ -56,8 +56,6 @@ class GoalEnv(CTROCTEnv):
         obs = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         return gym.spaces.Dict({"observation": obs, "achieved_goal": goal, "desired_goal": goal})
 
-    bench_observable = True
-
     def _observe(self, m: Measurement, errors: Errors) -> dict[str, np.ndarray]:
         return self.observe_tracker(self.task, self.config, m.tracked_px, self.target_px,
                                     errors.tracked_um, m.track.score)
@@ -80,7 +78,7 @@ class GoalEnv(CTROCTEnv):
         desired_px = (np.asarray(desired_goal, dtype=np.float64) + 1.0) * half_field_px
         e = self.task.error_um(achieved_px, desired_px)
         error_um = np.hypot(e[..., 0], e[..., 1])
-        return self.task.reward(error_um, _failures(info, error_um.shape))
+        return self.task.reward(error_um, failures(info, error_um.shape))
 
     def _reward(self, observation: Any, errors: Errors, reason: str | None) -> float:
         info = {"failure": is_failure(reason)}
@@ -88,7 +86,7 @@ class GoalEnv(CTROCTEnv):
         return float(self.compute_reward(*goals, info))
 
 
-def _failures(info: Any, shape: tuple[int, ...]) -> np.ndarray:
+def failures(info: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``info["failure"]`` of one info dict or a sequence of them, as a bool array."""
     if info is None:
         return np.zeros(shape, dtype=bool)
