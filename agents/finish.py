@@ -91,11 +91,13 @@ class JacobianFinish:
         elif mem["last"] is not None:
             a_prev, e_prev = mem["last"]
             mem["moves"] = [*mem["moves"], (a_prev, e - e_prev)][-self.settings["window"]:]
-        a, _ = self.agent.predict(obs[None], deterministic=deterministic)
-        a = np.clip(np.asarray(a, np.float64).reshape(-1), -1.0, 1.0)
-        jac = self._jacobian(mem["moves"])
-        if jac is not None and np.linalg.norm(e) < self.settings["threshold_um"]:
+        near = np.linalg.norm(e) < self.settings["threshold_um"]
+        jac = self._jacobian(mem["moves"]) if near else None
+        if jac is not None:  # the finishing step; the agent is not asked (it keeps no state)
             a = np.clip(-self.settings["gain"] * np.linalg.solve(jac, e), -1.0, 1.0)
+        else:
+            a, _ = self.agent.predict(obs[None], deterministic=deterministic)
+            a = np.clip(np.asarray(a, np.float64).reshape(-1), -1.0, 1.0)
         mem["last"] = (a, e)
         return a.astype(np.float32)
 

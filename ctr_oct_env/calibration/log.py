@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ctr_oct_env.joints import MAX_TUBES
+from ctr_oct_env.joints import MAX_TUBES, JointSet, JointSetConfig, paper_inputs
 
 __all__ = [
     "FORMAT_NAME",
@@ -319,6 +319,13 @@ def _tip(path: Path, header: list[str], rows: list[dict[str, str]], pitch: tuple
     return out
 
 
+def _task_q(u: np.ndarray, n_tubes: int) -> np.ndarray:
+    """Joints (N, 2n) of the paper's task inputs u (N, 2) = (α<n>, ρ), the rest at home: the
+    task's joint set (:func:`~ctr_oct_env.joints.paper_inputs`)."""
+    joints = JointSet(JointSetConfig(inputs=paper_inputs(n_tubes)), np.zeros(2 * n_tubes))
+    return u @ joints.matrix.T
+
+
 def _tube_count(header: list[str], pattern: str) -> int:
     """The most tubes i (1 to 4) whose column ``pattern.format(i)`` the header has (0: none)."""
     return max([i for i in range(1, MAX_TUBES + 1) if pattern.format(i) in header], default=0)
@@ -330,9 +337,7 @@ def _read_plain(path: Path, header: list[str], rows: list[dict[str, str]],
     if n and all(c in header for c in joint_columns(n)):
         q = np.stack([_column(path, rows, c) for c in joint_columns(n)], axis=1)
     elif n >= 2 and "rho_m" in header and _tube_count(header, "rho{}_m") == 0:
-        a, rho = (_column(path, rows, c) for c in task_columns(n))
-        q = np.zeros((len(rows), 2 * n))
-        q[:, 2 * n - 2], q[:, 2 * n - 3], q[:, 2 * n - 1] = a, rho, rho
+        q = _task_q(np.stack([_column(path, rows, c) for c in task_columns(n)], axis=1), n)
     else:
         raise LogError(f"{path}: no joint columns of a robot: a plain log needs every joint "
                        f"of its n tubes ({list(JOINT_COLUMNS)} for three) or the paper's task "
@@ -367,7 +372,7 @@ def _bridge_log(source: str, a3: np.ndarray, rho: np.ndarray, tip: np.ndarray,
         raise LogError(f"{source}: no row of this bridge log follows a command (alpha3_rad, "
                        "rho_m blank): nothing to calibrate on")
     q = np.zeros((len(a3), 6))
-    q[1:, 4], q[1:, 3], q[1:, 5] = a3[:-1], rho[:-1], rho[:-1]
+    q[1:] = _task_q(np.stack([a3[:-1], rho[:-1]], axis=1), 3)
     idx = np.flatnonzero(keep)
     t0 = None if t is None else t[idx] - t[idx[0]]
     return CalibrationLog(q[idx], tip[idx], lost[idx], pitch, None, t0,
