@@ -1,12 +1,15 @@
-"""``ctr-oct evaluate``: every policy on the same held-out seeded starts and targets.
+"""``ctr-oct evaluate``: every policy on the same held-out seeded starts and targets, on any id.
 
 A protocol over the shared harness (:mod:`ctr_oct_env.evaluation`, the same code as the servo's
 Table II). Each episode seed fixes the start and the target (the env draws them from
 ``reset(seed=...)`` before any rendering, so ``CTROCT-Coords-v1``, ``-Image-v1`` and ``-Goal-v1``
-give the same start and target for a seed). Held-out seeds start at
-:data:`~ctr_oct_env.agents.config.HELD_OUT_SEED` (1 000 000), disjoint from the training workers'
-seeds (< 50 000) and the EvalCallback's (50 000 + training seed). Each policy runs on the nominal
-simulator and on a domain-randomized one (the robustness condition).
+give the same start and target for a seed, and so do the volume's ``CTROCT3D-*`` ids among
+themselves). Held-out seeds start at :data:`~ctr_oct_env.seeds.HELD_OUT_SEED` (1 000 000),
+disjoint from the training workers' seeds (< 50 000) and the EvalCallback's (50 000 + training
+seed). Each policy runs on the id it observes (:func:`run_id`), on the nominal simulator and on
+a domain-randomized one (the robustness condition). One loop, one aggregate and one table for
+the plane and the volume: success, final error, iterations and **bench time** to success (the
+episode's stage motion and image acquisitions on the instrument, ``info["episode_bench_s"]``).
 """
 
 from __future__ import annotations
@@ -26,16 +29,20 @@ from tqdm import tqdm
 from ctr_oct_env import evaluation, publish
 from ctr_oct_env.agents.loading import (
     DEFAULT_POLICIES,
+    MODELS_DIR,
+    SHIPPED,
     PolicySpec,
     build_policy,
     model_note,
     observed_config,
+    observes_volume,
     resolve_policy,
 )
+from ctr_oct_env.baselines.servos import SERVOS, VOLUME_SERVOS
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import Outcome
 from ctr_oct_env.oct import SAMPLE_PRESETS
-from ctr_oct_env.registration import PLANE_IDS, latest
+from ctr_oct_env.registration import PLANE_IDS, VOLUME_IDS, family, latest
 from ctr_oct_env.seeds import split_seeds
 
 BASELINES: tuple[str, ...] = ("servo", "servo-tuned")  # the paper's servo and the tuned one
@@ -44,16 +51,56 @@ CONDITIONS: dict[str, bool] = {"nominal": False, "randomized": True}  # randomiz
 PUBLISHED_FIGURES = ("error_vs_iteration.png", "success_vs_tolerance.png")
 
 
-def sample_conditions(base: Any = None) -> tuple[str, ...]:
+# The ids every policy of a family may run on at their version (each on the one it observes)
+COORDS_FAMILIES = ("CTROCT-Coords", "CTROCT3D-Coords")
+
+
+def default_policies(env_id: str | None = None) -> tuple[str, ...]:
+    """What ``ctr-oct evaluate`` compares when no policy is named: on a plane id (or none) the
+    servos and the shipped plane agents (:data:`DEFAULT_POLICIES`), on a volume id the volume's
+    servos and the shipped volume models present in this checkout."""
+    if env_id is None or env_id not in VOLUME_IDS:
+        return DEFAULT_POLICIES
+    shipped = [n for n, d in SHIPPED.items()
+               if observes_volume(MODELS_DIR / d) and (MODELS_DIR / d / "model.zip").is_file()]
+    return (*(n for n in SERVOS if n in VOLUME_SERVOS), *shipped)  # fmt: skip
+
+
+def run_id(spec: PolicySpec, env_id: str | None) -> str:
+    """The id the policy ``spec`` runs on: with no ``env_id`` the latest version of the id it
+    observes; with a Coords ``env_id`` (plane or volume) the id it observes at that version; with
+    any other ``env_id``, that id, for a policy that observes it. Refuses the rest in one line."""
+    if env_id is None:
+        return latest(spec.env_id)
+    if env_id not in (*PLANE_IDS, *VOLUME_IDS):
+        raise ValueError(f"unknown env {env_id!r}; choose from {[*PLANE_IDS, *VOLUME_IDS]}")
+    volume = env_id in VOLUME_IDS
+    own = f"{family(spec.env_id)}-v{env_id.rpartition('-v')[2]}"
+    if (own in VOLUME_IDS) != volume:
+        kind, other = ("a volume", "a plane") if volume else ("a plane", "a volume")
+        raise ValueError(
+            f"policy {spec.name!r} observes {spec.env_id}, {other} id, and {env_id} is {kind} "
+            f"id: give policies of {kind} id (on {env_id}: {', '.join(default_policies(env_id))}"
+            " or a model folder)"
+        )
+    if family(env_id) in COORDS_FAMILIES or family(own) == family(env_id):
+        return own
+    raise ValueError(f"policy {spec.name!r} observes {spec.env_id}, not {env_id}: give "
+                     f"--policies that observe {env_id}")  # fmt: skip
+
+
+def sample_conditions(base: Any = None, volume: bool = False) -> tuple[str, ...]:
     """``"randomized:<preset>"`` for each sample preset the randomization draws from: the
     randomized condition with the sample held to that preset (the rest still drawn)."""
-    return tuple(f"randomized:{s}" for s in EnvConfig.from_any(base).randomization.samples)
+    cfg = EnvConfig.of_family(base, volume)
+    return tuple(f"randomized:{s}" for s in cfg.randomization.samples)
 
 
-def env_config(base: Any, condition: str) -> EnvConfig:
-    """The base config with the condition's domain randomization on or off; a condition
-    ``"randomized:<preset>"`` also holds the sample to that preset."""
-    cfg = EnvConfig.from_any(base)
+def env_config(base: Any, condition: str, volume: bool = False) -> EnvConfig:
+    """The base config (of a plane, or with ``volume`` of a volume) with the condition's domain
+    randomization on or off; a condition ``"randomized:<preset>"`` also holds the sample to that
+    preset."""
+    cfg = EnvConfig.of_family(base, volume)
     kind, _, sample = condition.partition(":")
     held = not sample or (kind == "randomized" and sample in SAMPLE_PRESETS)
     if kind not in CONDITIONS or not held:
@@ -68,15 +115,15 @@ def env_config(base: Any, condition: str) -> EnvConfig:
 
 
 def make_env(env_id: str, config: EnvConfig, task: str | None) -> gym.Env:
-    if env_id not in PLANE_IDS:
-        raise ValueError(f"unknown env {env_id!r}; choose from {list(PLANE_IDS)}")
+    if env_id not in (*PLANE_IDS, *VOLUME_IDS):
+        raise ValueError(f"unknown env {env_id!r}; choose from {[*PLANE_IDS, *VOLUME_IDS]}")
     return gym.make(env_id, config=config, task=task)
 
 
 HEADER = (
     "policy", "env", "success %", "final error median µm", "final error IQM µm",
-    "iterations to success median", "IQM", "straightness", "lost", "failures",
-    "ms/step env + policy",
+    "iterations to success median", "IQM", "bench s to success median", "straightness", "lost",
+    "failures", "ms/step env + policy",
 )  # fmt: skip
 
 
@@ -91,6 +138,7 @@ def table(summary: dict[str, dict[str, Any]]) -> str:
             a["final_error_iqm_um"].fmt(),
             a["iterations_to_success_median"].fmt(),
             a["iterations_to_success_iqm"].fmt(),
+            a["bench_s_to_success_median"].fmt(2),
             f"{a['straightness_median']:.2f}",
             str(a["tracking_losses"]),
             str(a["failures"]),
@@ -102,7 +150,7 @@ def table(summary: dict[str, dict[str, Any]]) -> str:
 
 
 def evaluate(
-    policies: Sequence[str] = DEFAULT_POLICIES,
+    policies: Sequence[str] | None = None,
     env_id: str | None = None,
     episodes: int = DEFAULT_EPISODES,
     seeds: Sequence[int] | None = None,
@@ -118,9 +166,12 @@ def evaluate(
 ) -> tuple[str, dict[str, Any]]:
     """Run the comparison, write the report folder; return (Markdown tables, results).
 
+    ``policies``: names (a comma-separated entry is several), None: :func:`default_policies`
+    of ``env_id``. Each runs on :func:`run_id` (``env_id`` None: the id it observes, plane or
+    volume); ``config`` (a preset name, YAML path or mapping) is read for each policy's family.
     ``split``: the seed range of the episodes (``ctr_oct_env.seeds``): "test" (the held-out
     seeds of the published tables), "validation" (for decisions) or "tuning"; ``seeds``
-    replaces it.
+    replaces it. ``task``: the protocol (the plane's x, y, xy; a volume's also z, xyz).
 
     ``tolerance_um`` (µm) replaces the config's success radius ξ (``task.tolerance_um``); an
     agent trained on a tolerance-conditioned task runs on the env that observes it
@@ -131,18 +182,24 @@ def evaluate(
     ms per step leave that time out; the episodes themselves are the same either way.
     """
     say = say or _quiet
-    if tolerance_um is not None:
-        base = EnvConfig.from_any(config)
-        config = base.replace(task=base.task.replace(tolerance_um=tolerance_um))
-    if env_id is not None and env_id not in PLANE_IDS:
-        raise ValueError(f"unknown env {env_id!r}; choose from {list(PLANE_IDS)}")
-    for cond in conditions:  # a clear error before any episode
-        env_config(config, cond)
     if episodes < 1 and not seeds:
         raise ValueError("--episodes must be at least 1")
-    seed_list = list(seeds) if seeds else split_seeds(split, episodes)
-    names = list(dict.fromkeys(policies))
+    listed = default_policies(env_id) if policies is None else policies
+    names = list(dict.fromkeys(n for p in listed for n in p.split(",") if n))
     specs = [resolve_policy(p) for p in names]
+    ids = {s.name: run_id(s, env_id) for s in specs}  # a clear error before any episode
+
+    def base(spec: PolicySpec) -> EnvConfig:
+        volume = ids[spec.name] in VOLUME_IDS
+        cfg = EnvConfig.of_family(config, volume)
+        if tolerance_um is not None:
+            cfg = cfg.replace(task=cfg.task.replace(tolerance_um=tolerance_um))
+        for cond in conditions:
+            env_config(cfg, cond, volume)
+        return cfg
+
+    bases = {s.name: base(s) for s in specs}
+    seed_list = list(seeds) if seeds else split_seeds(split, episodes)
     for name, spec in zip(names, specs, strict=True):
         note = model_note(name, spec)
         if note:
@@ -150,9 +207,10 @@ def evaluate(
     evaluation.compile_notice(len(seed_list), say)  # before the first env: making one compiles
     cells: dict[tuple[str, str], tuple[gym.Env, Any]] = {}
     for cond in conditions:  # build every policy up front: bad input fails before any episode
-        cfg = env_config(config, cond)
         for spec in specs:
-            env = make_env(env_id or latest(spec.env_id), observed_config(spec, cfg), task)
+            rid = ids[spec.name]
+            cfg = env_config(bases[spec.name], cond, rid in VOLUME_IDS)
+            env = make_env(rid, observed_config(spec, cfg), task)
             cells[(cond, spec.name)] = (env, build_policy(spec, env))
     batched = {  # the episodes run side by side on native vector envs, the numbers unchanged
         key: evaluation.batched_env(env.spec.id, len(seed_list), config=env.unwrapped.config)
@@ -180,8 +238,7 @@ def evaluate(
     wall = time.perf_counter() - t0
     summary = {
         cond: {
-            s.name: {**evaluation.aggregate(results[cond][s.name]),
-                     "env_id": env_id or latest(s.env_id)}
+            s.name: {**evaluation.aggregate(results[cond][s.name]), "env_id": ids[s.name]}
             for s in specs
         }
         for cond in conditions
@@ -247,8 +304,8 @@ def describe(meta: dict[str, Any]) -> str:
     names = ", ".join(p["name"] for p in meta["policies"])
     return (
         f"Policies: {names}. {len(seeds)} held-out episodes per policy and condition, seeds "
-        f"{seeds[0]}–{seeds[-1]} (the same starts and targets for every policy), task "
-        f"{meta['task'] or 'from the config (default xy)'}"
+        f"{seeds[0]}–{seeds[-1]} (the same starts and targets for every policy of a family), task "
+        f"{meta['task'] or 'from the config (default: xy in a plane, xyz in a volume)'}"
         + (f", ξ = {meta['tolerance_um']:g} µm" if meta.get("tolerance_um") is not None else "")
         + f"; wall-clock {meta['wall_clock_s']} s.\n\n{DEFINITIONS}"
     )
@@ -257,7 +314,9 @@ def describe(meta: dict[str, Any]) -> str:
 DEFINITIONS = (  # what the tables' figures mean (report.md, the published protocol, stdout)
     "Success: the episode ended with the tracked error within ξ *and* the true error "
     "within ξ. Final error: true error at the last iteration. Iterations to success count "
-    "every env step of successful episodes, the servo's probing moves included. Brackets: "
+    "every env step of successful episodes, the servo's probing moves included. Bench s to "
+    "success: the time of a successful episode on the instrument (stage motion at the stages' "
+    "speeds, image acquisitions), median. Brackets: "
     "95 % percentile-bootstrap intervals over episodes (scipy.stats.bootstrap). IQM: "
     "interquartile mean. Straightness: true tip path length / start-to-end distance. "
     "Failures: lost track, solver failure (on -v0 also the true tip out of the field), or an "
@@ -270,6 +329,10 @@ SERVO_LEGEND = {  # the servo variants of agents/loading.py (baselines/servos.py
     "servo-broyden-adaptive": "the paper's servo with Broyden updates and the adaptive gain",
     "servo-tuned": "the servo with every parameter chosen by `ctr-oct sweep servo` on tuning "
     "seeds (never the held-out ones), frozen in configs/servo_tuned.yaml",
+    "servo3d": "the servo on a volume (probing-move 3-by-k Jacobian, Δa = −λ Ĵ⁺ e) at λ = 0.3",
+    "servo3d-fast": "the servo on a volume at λ = 0.6",
+    "servo3d-tuned": "the servo on a volume with every parameter chosen by `ctr-oct sweep "
+    "servo3d` on tuning seeds, frozen in configs/servo3d_tuned.yaml",
 }
 
 

@@ -20,6 +20,7 @@ from ctr_oct_env import publish
 from ctr_oct_env.agents.replay import model_env, record_check
 
 CHECK_EPISODES = 20
+VOLUME_CHECK_EPISODES = 5
 CLAIM_EPISODES = 100  # the held-out protocol's episodes per condition
 
 
@@ -43,25 +44,29 @@ def export_model(run_dir: str | Path, dest: str | Path, best: bool = True) -> Pa
     return dest
 
 
+def check_episodes(env_id: str) -> int:
+    """How many held-out episodes a claim of a model observing ``env_id`` records action by
+    action: :data:`CHECK_EPISODES`, a volume's :data:`VOLUME_CHECK_EPISODES` (its episodes are
+    longer and slower to replay)."""
+    from ctr_oct_env.registration import VOLUME_IDS
+
+    return VOLUME_CHECK_EPISODES if env_id in VOLUME_IDS else CHECK_EPISODES
+
+
 def measure_claims(model: str | Path, episodes: int = CLAIM_EPISODES) -> dict[str, Any]:
-    """The ``claimed`` block of a model folder (or shipped name): nominal and randomized, by
-    the held-out protocol of the id it observes (a volume's: :mod:`.evaluate3d`)."""
+    """The ``claimed`` block of a model folder (or shipped name), plane or volume: nominal and
+    randomized, by the held-out protocol of ``ctr-oct evaluate`` on the id it observes."""
     from ctr_oct_env.agents.evaluate import evaluate
-    from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED, observes_volume
 
-    folder = MODELS_DIR / SHIPPED[str(model)] if str(model) in SHIPPED else Path(model)
-    if observes_volume(folder):
-        from ctr_oct_env.agents.evaluate3d import measure_claims_3d
-
-        return measure_claims_3d(folder, episodes)
-    if episodes < CHECK_EPISODES:
-        raise ValueError(f"claims need at least {CHECK_EPISODES} episodes, got {episodes}")
     with tempfile.TemporaryDirectory() as tmp:
         _, result = evaluate(
             policies=[str(model)], episodes=episodes, out=tmp, plots=False, progress=False
         )
     name = result["specs"][0].name
     nominal, randomized = (result["summary"][c][name] for c in ("nominal", "randomized"))
+    count = check_episodes(nominal["env_id"])
+    if episodes < count:
+        raise ValueError(f"claims need at least {count} episodes, got {episodes}")
     seeds = result["meta"]["seeds"]
     return {
         "source": "ctr-oct claim (the held-out protocol of ctr-oct evaluate)",
@@ -73,7 +78,8 @@ def measure_claims(model: str | Path, episodes: int = CLAIM_EPISODES) -> dict[st
         "success_rate_randomized": randomized["success_rate"].value,
         "final_error_median_um": nominal["final_error_median_um"].value,
         "iterations_to_success_median": nominal["iterations_to_success_median"].value,
-        "check": record_check(*model_env(model), seeds[:CHECK_EPISODES]),
+        "bench_s_to_success_median": nominal["bench_s_to_success_median"].value,
+        "check": record_check(*model_env(model), seeds[:count]),
     }
 
 

@@ -327,3 +327,13 @@ def build_policy(spec: PolicySpec, env: gym.Env) -> Any:
 
         return JacobianFinish(AgentPolicy(model, normalizer), env, finish)
     return AgentPolicy(model, normalizer)
+
+
+def load_policy(name: str) -> tuple[Any, gym.Env]:
+    """(the policy ``name`` as :func:`build_policy` makes it, the default env of the id it
+    observes at the latest version, plane or volume): a teacher, a model to look at."""
+    from ctr_oct_env.registration import latest
+
+    spec = resolve_policy(name)
+    env = gym.make(latest(spec.env_id))
+    return build_policy(spec, env), env

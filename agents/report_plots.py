@@ -75,7 +75,7 @@ def tip_paths(out: Path, results: dict, envs: dict) -> str:
             continue
         p = np.array(rec.tip_path_px)
         ax.plot(p[:, 0], p[:, 1], "-o", ms=2, lw=1, label=f"{name} ({rec.steps} it.)")
-    ax.plot(*first.record.target_px, "g+", ms=16, mew=2, label="target")
+    ax.plot(*first.record.target_px[:2], "g+", ms=16, mew=2, label="target")
     ax.set_title(f"Tip paths, held-out seed {first.seed}")
     ax.legend(fontsize=7, loc="lower right")
     return _save(plt, fig, out, "tip_paths.png")

@@ -18,11 +18,12 @@ iteration inside ξ, so below ξ it measures the size of the last step, not the 
   the number of episodes: a trial is scored after each ``episodes / rungs`` new tuning episodes
   and stopped early when it falls behind. The search starts from the paper's servo (λ = 0.1) and
   the same servo at λ = 0.3 and 1.0, so the best is at least as good as those on the tuning seeds.
-- **3-D servo** (``ctr-oct sweep servo3d``): the same for the 3-D servo
-  (:class:`~ctr_oct_env.baselines.servo3d.Servo3DConfig`: gain, adaptive-gain profile, probing
-  amplitude and series; the 3-D servo has no Broyden update) on ``CTROCT3D-Coords-v1`` tuning
-  episodes, scored by the 3-D evaluation's episode loop (:mod:`ctr_oct_env.agents.evaluate3d`:
-  success is "reached" with the true 3-D error within ξ, iterations include the probing moves).
+- **3-D servo** (``ctr-oct sweep servo3d``): the same for the one servo on a volume
+  (:class:`~ctr_oct_env.baselines.visual_servo.ServoConfig` with the volume's probing: gain,
+  adaptive-gain profile, probing amplitude and series; Broyden is not searched) on
+  ``CTROCT3D-Coords-v1`` tuning episodes, scored by the one episode loop
+  (:func:`ctr_oct_env.evaluation.run_seeds`: success is "reached" with the true 3-D error within
+  ξ, iterations include the probing moves).
   The search starts from the named 3-D servos ``servo3d`` (λ = 0.3) and ``servo3d-fast``
   (λ = 0.6) and the paper's λ = 0.1. Its best is frozen in ``configs/servo3d_tuned.yaml``
   (``servo3d-tuned``), and chosen against ``servo3d`` on validation seeds by
@@ -82,7 +83,7 @@ PAPER_SERVO = {
     "probe_alpha3_rad": 0.02, "probe_rho_m": 50e-6, "probe_series": 2, "broyden": False,
 }  # fmt: skip
 SERVO_STARTS = [PAPER_SERVO, {**PAPER_SERVO, "gain": 0.3}, {**PAPER_SERVO, "gain": 1.0}]
-# The 3-D servo (Servo3DConfig): probing is a fraction of the action, no Broyden update
+# The volume's servo: probing is a fraction of the action (probe_action); Broyden not searched
 SERVO3D_SPACE: dict[str, tuple[Any, ...]] = {
     "gain": ("log", 0.05, 1.0),
     "adaptive_gain": ("choice", [False, True]),
@@ -138,12 +139,6 @@ def score(outcomes: Sequence[Any], time_limit: int) -> dict[str, float]:
     return _metrics([(r.success, r.steps, r.final_error_um) for r in recs], raised, time_limit)
 
 
-def score3d(records: Sequence[Mapping[str, Any]], time_limit: int) -> dict[str, float]:
-    """:func:`score` of the 3-D evaluation's records (:func:`evaluate3d.run_episodes`)."""
-    return _metrics([(r["success"], r["steps"], r["final_error_um"]) for r in records], [],
-                    time_limit)  # fmt: skip
-
-
 def _metrics(recs: Sequence[tuple[bool, int, float]], raised: Sequence[str], time_limit: int
              ) -> dict[str, float]:
     """Objective and figures of (success, steps, final error µm) per episode; ``raised``: the
@@ -174,8 +169,8 @@ def _tune_space(space: Mapping[str, tuple[Any, ...]]) -> dict[str, Any]:
 
 
 def servo_config(params: Mapping[str, Any], target: str = SERVO) -> dict[str, Any]:
-    """A trial's parameters as ServoConfig (``servo3d``: Servo3DConfig) overrides (plain Python
-    types, YAML-ready)."""
+    """A trial's parameters as ServoConfig overrides of the ``target``'s search space (plain
+    Python types, YAML-ready)."""
     out: dict[str, Any] = {}
     for key in SERVO_SPACES[target]:
         value = params[key]
@@ -222,7 +217,8 @@ def _chunks(episodes: int, rungs: int) -> list[list[int]]:
 
 
 def servo_trial(params: dict[str, Any], context: Context) -> None:
-    """One servo configuration on the tuning seeds, scored after each chunk of episodes."""
+    """One servo configuration (the plane's or the volume's search space, by
+    ``context.target``) on the tuning seeds of its id, scored after each chunk of episodes."""
     import gymnasium as gym
 
     import ctr_oct_env  # noqa: F401  (registers the ids in this worker)
@@ -232,31 +228,13 @@ def servo_trial(params: dict[str, Any], context: Context) -> None:
     env = gym.make(context.env_id, task=context.task)
     task = env.unwrapped.config.task
     policy = VisualServoPolicy.from_env(
-        env, tolerance_um=task.tolerance_um, task=task.task, **servo_config(params)
-    )
-    outcomes: list[Any] = []
+        env, tolerance_um=task.tolerance_um, task=task.task,
+        **servo_config(params, context.target),
+    )  # fmt: skip
+    outcomes: list[evaluation.Outcome] = []
     for chunk in _chunks(context.episodes, context.rungs):
-        outcomes += evaluation.run_seeds(env, policy, chunk, name=SERVO)
+        outcomes += evaluation.run_seeds(env, policy, chunk, name=context.target)
         _report(score(outcomes, env.spec.max_episode_steps))
-
-
-def servo3d_trial(params: dict[str, Any], context: Context) -> None:
-    """One 3-D servo configuration on the 3-D tuning seeds, scored after each chunk."""
-    import gymnasium as gym
-
-    import ctr_oct_env  # noqa: F401  (registers the ids in this worker)
-    from ctr_oct_env.agents.evaluate3d import run_episodes
-    from ctr_oct_env.baselines.servo3d import VisualServo3DPolicy
-
-    env = gym.make(context.env_id)
-    task = env.unwrapped.config.task
-    policy = VisualServo3DPolicy.from_env(
-        env, tolerance_um=task.tolerance_um, **servo_config(params, SERVO3D)
-    )
-    records: list[dict[str, Any]] = []
-    for chunk in _chunks(context.episodes, context.rungs):
-        records += run_episodes(policy, env, chunk)
-        _report(score3d(records, env.spec.max_episode_steps))
 
 
 def frozen_normalizer(model: Any) -> Any:
@@ -375,7 +353,7 @@ def sweep(
         if target == SERVO:
             space, starts, trainable, per_trial = SERVO_SPACE, SERVO_STARTS, servo_trial, 1
         elif target == SERVO3D:
-            space, starts, trainable, per_trial = SERVO3D_SPACE, SERVO3D_STARTS, servo3d_trial, 1
+            space, starts, trainable, per_trial = SERVO3D_SPACE, SERVO3D_STARTS, servo_trial, 1
         else:
             space, starts, trainable = AGENT_SPACES[target], None, agent_trial
             per_trial = base.n_envs if base.vec_env == "subproc" else 1

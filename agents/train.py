@@ -467,12 +467,12 @@ def _distill(model: Any, cfg: TrainConfig) -> dict[str, Any]:
     import gymnasium as gym
 
     from ctr_oct_env.agents.distill import distill
-    from ctr_oct_env.agents.evaluate3d import env_id_of, make_policy
+    from ctr_oct_env.agents.loading import load_policy
 
     opts = dict(cfg.distill or {})
     teacher_name = str(opts.pop("teacher"))
     env = gym.make(cfg.env_id, **cfg.env_kwargs)
-    teacher = make_policy(teacher_name, gym.make(env_id_of(teacher_name)))
+    teacher, _ = load_policy(teacher_name)
     return {"teacher": teacher_name, **distill(model, env, teacher, seed=cfg.seed, **opts)}
 
 

@@ -11,9 +11,11 @@ the paper's controller; the tolerance ξ and the protocol (task) always come fro
   (never the held-out ones) and frozen in the preset ``configs/servo_tuned.yaml``; its gain is
   part of it.
 
-The volume's servos (:data:`VOLUME_SERVOS`, :class:`~ctr_oct_env.baselines.servo3d.Servo3DConfig`
-overrides, run by ``ctr-oct evaluate --env CTROCT3D-Coords-v1``); :func:`make_servo` builds
-either kind for the env it is given and refuses a servo of the other kind:
+The volume's servos (:data:`VOLUME_SERVOS`, run by ``ctr-oct evaluate --env
+CTROCT3D-Coords-v1``) are the same controller on a volume's device; their probing is set here
+(:data:`VOLUME_PROBING`: half the action on every input, one
+series, where the plane's probes the paper's joint moves). :func:`make_servo` builds either kind
+for the env it is given and refuses a servo of the other kind:
 
 - ``servo3d`` (λ = 0.3) and ``servo3d-fast`` (λ = 0.6), gains read off the Table-II-style rows
   of ``ctr-oct bench servo3d``;
@@ -30,19 +32,20 @@ from typing import Any
 
 import yaml
 
-from ctr_oct_env.baselines.servo3d import Servo3DConfig, VisualServo3DPolicy
-from ctr_oct_env.baselines.visual_servo import ServoConfig, VisualServoPolicy
+from ctr_oct_env.baselines.visual_servo import ServoConfig, VisualServoPolicy, env_attr
 from ctr_oct_env.config import ConfigError, preset_text
 
 PAPER_GAIN = 0.1  # the paper's λ for the 2-D protocol (Table II, Section V.C)
 FROM_ENV = ("tolerance_um", "task")  # never frozen in a preset: the env's task decides them
 TUNED_PRESET = "servo_tuned.yaml"
 TUNED_3D_PRESET = "servo3d_tuned.yaml"
+# The volume's probing: half the action on every input, one series (the inputs differ in units)
+VOLUME_PROBING: dict[str, Any] = {"probe_action": 0.5, "probe_series": 1}
 
 
 def servo_preset(relative: str, model: type[ServoConfig] = ServoConfig) -> dict[str, Any]:
-    """The ``model`` (ServoConfig, or Servo3DConfig for a 3-D preset) overrides of a shipped
-    servo preset (validated; ξ and task not allowed)."""
+    """The ``model`` (:class:`ServoConfig`) overrides of a shipped servo preset (validated; ξ and
+    task not allowed)."""
     data = yaml.safe_load(preset_text(relative)) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"preset {relative}: expected a mapping of ServoConfig fields")
@@ -61,9 +64,9 @@ SERVOS: dict[str, dict[str, Any]] = {
     "servo-broyden-adaptive": {"broyden": True, "adaptive_gain": True},
     "servo-tuned": servo_preset(TUNED_PRESET),
     # the volume's (CTROCT3D-Coords ids)
-    "servo3d": {"gain": 0.3},  # the paper-like row of ctr-oct bench servo3d
-    "servo3d-fast": {"gain": 0.6},  # its fewest-iterations row
-    "servo3d-tuned": servo_preset(TUNED_3D_PRESET, Servo3DConfig),
+    "servo3d": {"gain": 0.3, **VOLUME_PROBING},  # the paper-like row of ctr-oct bench servo3d
+    "servo3d-fast": {"gain": 0.6, **VOLUME_PROBING},  # its fewest-iterations row
+    "servo3d-tuned": {**VOLUME_PROBING, **servo_preset(TUNED_3D_PRESET)},
 }
 VOLUME_SERVOS: frozenset[str] = frozenset({"servo3d", "servo3d-fast", "servo3d-tuned"})
 PLANE_SERVOS: tuple[str, ...] = tuple(n for n in SERVOS if n not in VOLUME_SERVOS)
@@ -90,25 +93,24 @@ def make_servo(
     """
     if name not in SERVOS:
         raise ValueError(f"unknown servo {name!r}; choose from {list(SERVOS)}")
-    config = env.unwrapped.config if hasattr(env, "unwrapped") else env.get_attr("config")[0]
+    config = env_attr(env, "config")
     volume = config.volume
     if volume != (name in VOLUME_SERVOS):
         fits = sorted(VOLUME_SERVOS) if volume else list(PLANE_SERVOS)
-        raise ValueError(f"servo {name!r} reads {servo_env(name)} observations, not a "
-                         f"{'volume' if volume else 'plane'} id's: choose from {fits}")
-    task = config.task
+        raise ValueError(
+            f"servo {name!r} reads {servo_env(name)} observations, not a "
+            f"{'volume' if volume else 'plane'} id's: choose from {fits}"
+        )
     overrides = dict(SERVOS[name])
     own_gain = overrides.pop("gain", PAPER_GAIN)
-    xi = task.tolerance_um if tolerance_um is None else tolerance_um
+    xi = config.task.tolerance_um if tolerance_um is None else tolerance_um
     gain = own_gain if gain is None else gain
-    if volume:  # the volume's task is always "xyz"
-        return VisualServo3DPolicy.from_env(env, gain=gain, tolerance_um=xi, **overrides)
-    return VisualServoPolicy.from_env(env, gain=gain, tolerance_um=xi, task=task.task,
-                                      **overrides)
+    task = None if volume else config.task.task  # a volume's servo moves on all three features
+    return VisualServoPolicy.from_env(env, gain=gain, tolerance_um=xi, task=task, **overrides)
 
 
-def make_servo3d(name: str, env: Any) -> VisualServo3DPolicy:
+def make_servo3d(name: str, env: Any) -> VisualServoPolicy:
     """:func:`make_servo` of a volume's servo (for one version: use ``make_servo``)."""
     if name not in VOLUME_SERVOS:
         raise ValueError(f"unknown 3-D servo {name!r}; choose from {sorted(VOLUME_SERVOS)}")
-    return make_servo(name, env)  # type: ignore[return-value]
+    return make_servo(name, env)

@@ -1,19 +1,32 @@
-"""The paper's model-less OCT visual servo as a policy, plus the field's usual improvements.
+"""The paper's model-less OCT visual servo as a policy, for a plane and a volume, plus the
+field's usual improvements.
 
-Baran et al., Section III Remark 1 and Section IV: the 2 × 2 image Jacobian Ĵ of the tip with
-respect to (α3, ρ2 = ρ3) is estimated from probing moves of each joint from the start pose
-(several series averaged); then each iteration commands Δq = −λ Ĵ⁻¹ (s − s*) until ‖e‖ ≤ ξ
-(in the 1-D protocols, the error along the tested axis). The policy sees only the observation
-an agent gets from ``CTROCT-Coords-v1`` (tracked tip and target) and the device's known
-constants (image size, pixel size, action scaling), never simulator internals.
+Baran et al., Section III Remark 1 and Section IV: the image Jacobian Ĵ of the tracked tip with
+respect to the actuated inputs is estimated from probing moves of each input from the start pose
+(several series averaged); then each iteration commands Δa = −λ Ĵ⁺ (s − s*) until ‖e‖ ≤ ξ (in
+the 1-D protocols, the error along the tested axis). One controller serves k inputs and m
+features; what differs between a plane and a volume is data, a :class:`Device`:
+
+- a plane (``CTROCT-Coords-v1``): m = 2 features in px (image X, Y), k = 2 inputs, the paper's
+  (α3, ρ2 = ρ3), Ĵ 2 × 2 px per unit action, probed in joint units (``probe_alpha3_rad``,
+  ``probe_rho_m``) as in the paper;
+- a volume (``CTROCT3D-Coords-v1``): m = 3 features in µm (image X, Y, plane normal), k inputs
+  (three by default), Ĵ 3 × k µm per unit action, probed by ``probe_action`` of the action on
+  every input (the inputs differ in units; the registry's volume servos set it).
+
+Ĵ⁺ is Ĵ⁻¹ (``np.linalg.solve``) for a square Ĵ and the pseudo-inverse otherwise (k > m: the
+least-norm command). The servo sees only the Coords observation an agent gets and the device's
+known constants (image size, pixel size, the volume's half depth, the action scaling), never
+simulator internals.
 
 Options, each compared in ``ctr-oct servo --table2``:
 
 - ``broyden``: rank-one Broyden update of Ĵ (Jägersand, Fuentes & Nelson, ICRA 1997) over the
   secant of the moves since the last update, taken once that baseline exceeds
-  ``broyden_min_move`` (actions) and ``broyden_min_motion_px`` (image) so stage quantization,
-  backlash and tracking noise do not dominate it; an update that would flip the sign of det Ĵ
-  is skipped, and the servo re-probes when cond(Ĵ) degrades;
+  ``broyden_min_move`` (actions) and ``broyden_min_motion_px`` (features) so stage quantization,
+  backlash and tracking noise do not dominate it; for a square Ĵ an update that would flip the
+  sign of det Ĵ is skipped (a non-square Ĵ has no determinant: that guard is skipped, the
+  condition guard remains), and the servo re-probes when cond(Ĵ) degrades;
 - ``adaptive_gain``: λ(‖e‖) = (λ0 − λ∞)·exp(−λ'0·‖e‖/(λ0 − λ∞)) + λ∞ (Kermorgant & Chaumette
   2014; ViSP's ``vpAdaptiveGain``), with ‖e‖ in µm, λ∞ = ``gain`` (far from the target) and
   λ0 = min(``adaptive_gain_ratio`` · ``gain``, 1) (at the target).
@@ -31,17 +44,25 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field
 
-from ctr_oct_env.config import StrictModel
+from ctr_oct_env.config import ConfigError, StrictModel
+from ctr_oct_env.joints import paper_inputs
 
 Phase = Literal["probe", "servo", "done", "stopped"]
+AXES = "xyz"  # the features' names, in the observation's order
 
 
 class ServoConfig(StrictModel):
     """Gains, tolerance and probing of the visual servo (units in the names)."""
 
-    gain: float = Field(0.1, gt=0, le=1, description="λ of Δq = −λ Ĵ⁻¹ e")
+    gain: float = Field(0.1, gt=0, le=1, description="λ of Δa = −λ Ĵ⁺ e")
     tolerance_um: float = Field(30.0, gt=0, description="ξ: stop when ‖e‖ ≤ ξ, µm")
-    task: Literal["x", "y", "xy"] = "xy"
+    task: Literal["x", "y", "z", "xy", "xyz"] | None = Field(
+        None, description="the features servoed; None: all (xy in a plane, xyz in a volume)"
+    )
+    probe_action: float | None = Field(
+        None, gt=0, le=1, description="probing move of every input, fraction of |a| = 1; "
+        "None: the paper's joint moves below (the paper's inputs α3, ρ2 = ρ3 only)",
+    )  # fmt: skip
     probe_alpha3_rad: float = Field(0.02, gt=0, description="probing move of α3, rad")
     probe_rho_m: float = Field(50e-6, gt=0, description="probing move of ρ2 = ρ3, m")
     probe_series: int = Field(2, ge=1, le=10, description="series of ± moves averaged")
@@ -49,32 +70,86 @@ class ServoConfig(StrictModel):
     max_reprobes: int = Field(2, ge=0, description="then stop with a reason")
     broyden: bool = False
     broyden_min_move: float = Field(0.3, gt=0, description="secant baseline ‖Σ Δa‖, actions")
-    broyden_min_motion_px: float = Field(3.0, gt=0, description="secant baseline ‖Σ Δs‖, px")
+    broyden_min_motion_px: float = Field(
+        3.0, gt=0, description="secant baseline ‖Σ Δs‖ in the features' units (px in a plane, "
+        "µm in a volume)",
+    )  # fmt: skip
     adaptive_gain: bool = False
     adaptive_gain_ratio: float = Field(4.0, ge=1, description="λ0 / λ∞ of the adaptive gain")
     gain_slope_per_um: float = Field(0.01, gt=0, description="λ'0, 1/µm")
 
 
 @dataclass(frozen=True)
-class DeviceConstants:
-    """What the bench knows without a model: image geometry and the action scaling."""
+class Device:
+    """What the bench knows without a model: how a Coords observation maps to the m features,
+    their size, and the k inputs' action scaling.
 
-    width_px: int
-    height_px: int
-    pixel_size_um: tuple[float, float]
-    max_delta: tuple[float, float]  # (rad, m) per unit action
+    The tip is s = (obs[:m] + offset) · scale and the target s* = (obs[m:2m] + offset) · scale,
+    in feature units (px in a plane, µm in a volume); ``unit_um`` is the µm of one feature unit
+    (the error's norm, compared with ξ, is in µm). ``max_delta`` is the paper's inputs'
+    (α3 rad, ρ2 = ρ3 m) increment at |a| = 1, which the paper's probing moves in joint units
+    need; None where the inputs are other ones (probe with ``probe_action`` then).
+    """
+
+    offset: tuple[float, ...]
+    scale: tuple[float, ...]
+    unit_um: tuple[float, ...]
+    n_inputs: int
+    max_delta: tuple[float, ...] | None = None
+
+    @property
+    def n_features(self) -> int:
+        return len(self.scale)
 
     @classmethod
-    def from_env(cls, env: Any) -> DeviceConstants:
-        cfg = env.unwrapped.config if hasattr(env, "unwrapped") else env.get_attr("config")[0]
-        h, w = cfg.sim.imaging.shape
-        return cls(w, h, cfg.sim.imaging.pixel_size_um, cfg.step)
+    def plane(cls, width_px: int, height_px: int, pixel_size_um: tuple[float, float],
+              max_delta: tuple[float, ...] | None) -> Device:  # fmt: skip
+        """A B-scan's: px from the normalized image coordinates, the paper's two inputs."""
+        return cls((1.0, 1.0), (width_px / 2.0, height_px / 2.0), tuple(pixel_size_um), 2,
+                   max_delta)  # fmt: skip
+
+    @classmethod
+    def volume(cls, width_px: int, height_px: int, pixel_size_um: tuple[float, float],
+               volume_half_um: float, n_inputs: int,
+               max_delta: tuple[float, ...] | None = None) -> Device:  # fmt: skip
+        """A C-scan's: µm from the field's centre and the plane (the observation spans the half
+        field and ± ``volume_half_um``), ``n_inputs`` inputs."""
+        half = (width_px / 2.0 * pixel_size_um[0], height_px / 2.0 * pixel_size_um[1],
+                volume_half_um)  # fmt: skip
+        return cls((0.0, 0.0, 0.0), half, (1.0, 1.0, 1.0), n_inputs, max_delta)
+
+    @classmethod
+    def from_env(cls, env: Any) -> Device:
+        """The device of a plane's or a volume's Coords env, or of a VecEnv of one (its first)."""
+        config, joints = env_attr(env, "config"), env_attr(env, "joints")
+        h, w = config.sim.imaging.shape
+        px = tuple(config.sim.imaging.pixel_size_um)
+        if not config.volume:
+            return cls.plane(w, h, px, tuple(config.step))
+        paper = tuple(joints.inputs) == paper_inputs(config.sim.robot.n_tubes)
+        step = tuple(float(d) for d in joints.scale) if paper else None
+        return cls.volume(w, h, px, config.task.volume_half_um, joints.k, step)
+
+
+def env_attr(env: Any, name: str) -> Any:
+    """``name`` of an env (under its wrappers) or of the first env of a VecEnv (SB3's, or a
+    Gymnasium vector env)."""
+    if hasattr(env, "get_attr"):
+        return env.get_attr(name)[0]
+    env = env.unwrapped
+    return getattr(env.envs[0] if hasattr(env, "envs") else env, name)
+
+
+DeviceConstants = Device.plane  # for one version: a plane's Device (width, height, px, max_delta)
 
 
 @dataclass
 class _Controller:
-    """State of one env's servo: the probing schedule, Ĵ (px per unit action), last move."""
+    """State of one env's servo: the probing schedule, Ĵ (feature units per unit action), the
+    last move and the Broyden secant (features, actions) since the last update."""
 
+    secant_ds: np.ndarray
+    secant_da: np.ndarray
     phase: Phase = "probe"
     schedule: list[np.ndarray] = field(default_factory=list)
     deltas: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
@@ -85,26 +160,36 @@ class _Controller:
     reprobes: int = 0
     probe_steps: int = 0
     reason: str | None = None
-    secant_ds: np.ndarray = field(default_factory=lambda: np.zeros(2))  # px since last update
-    secant_da: np.ndarray = field(default_factory=lambda: np.zeros(2))  # actions since then
 
 
 class VisualServoPolicy:
-    """Model-less image-based visual servo with an SB3-style ``predict``."""
+    """Model-less image-based visual servo over k inputs with an SB3-style ``predict``."""
 
     batch_invariant = True  # one controller per row: a batched call gives each row's own action
-    n_actions = 2  # (Δα3, Δρ); the 3-D servo (baselines/servo3d.py) has one per actuated input
 
-    def __init__(self, config: ServoConfig, device: DeviceConstants) -> None:
+    def __init__(self, config: ServoConfig, device: Device) -> None:
+        m = device.n_features
+        axes = AXES[:m] if config.task is None else config.task
+        if not set(axes) <= set(AXES[:m]):
+            raise ConfigError(f"task {config.task!r}: this device's features are "
+                              f"{AXES[:m]!r}")  # fmt: skip
+        if config.probe_action is None and device.max_delta is None:
+            raise ConfigError("probe_action None probes the paper's inputs (α3, ρ2 = ρ3) in "
+                              f"joint units; this device's {device.n_inputs} inputs are other "
+                              "ones: give probe_action (a fraction of |a| = 1)")  # fmt: skip
         self.config = config
         self.device = device
+        self.n_actions = device.n_inputs
         self._controllers: list[_Controller] = []
-        self._mask = np.array([config.task != "y", config.task != "x"], dtype=float)
-        self._um_per_px = np.asarray(device.pixel_size_um, dtype=np.float64)
+        self._mask = np.array([a in axes for a in AXES[:m]], dtype=float)
+        self._offset = np.asarray(device.offset, dtype=np.float64)
+        self._scale = np.asarray(device.scale, dtype=np.float64)
+        self._unit_um = np.asarray(device.unit_um, dtype=np.float64)
 
     @classmethod
     def from_env(cls, env: Any, **config: Any) -> VisualServoPolicy:
-        return cls(ServoConfig(**config), DeviceConstants.from_env(env))
+        """The servo of ``config`` (:class:`ServoConfig` fields) for ``env``'s device."""
+        return cls(ServoConfig(**config), Device.from_env(env))
 
     # -- SB3 interface --
     def predict(
@@ -114,7 +199,8 @@ class VisualServoPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, None]:
-        """Actions for a batch (n_envs, 9) or a single (9,) Coords observation.
+        """Actions (n_envs, k) for a batch (n_envs, n_obs) or (k,) for a single Coords
+        observation.
 
         ``episode_start`` (one bool per env, as SB3's evaluation passes it) restarts that env's
         controller, probing included; ``None`` continues every controller (call :meth:`reset`
@@ -160,7 +246,7 @@ class VisualServoPolicy:
         return ghost
 
     def status(self, i: int = 0) -> dict[str, Any]:
-        """Phase, probing steps, Ĵ and stop reason of env ``i`` (for reports)."""
+        """Phase, probing steps, Ĵ (m × k) and stop reason of env ``i`` (for reports)."""
         c = self._controllers[i]
         return {
             "phase": c.phase,
@@ -171,22 +257,32 @@ class VisualServoPolicy:
 
     # -- one controller --
     def _new_controller(self, scale: float = 1.0, reprobes: int = 0) -> _Controller:
-        c = _Controller(probe_scale=scale, reprobes=reprobes)
+        c = _Controller(np.zeros(self.device.n_features), np.zeros(self.n_actions),
+                        probe_scale=scale, reprobes=reprobes)  # fmt: skip
         c.schedule = self._probe_schedule(scale)
         return c
 
     def _probe_schedule(self, scale: float) -> list[np.ndarray]:
-        """± moves of each joint, in units of the action, repeated ``probe_series`` times."""
+        """± moves of each input in turn, in units of the action, ``probe_series`` times."""
         cfg, dev = self.config, self.device
-        a = min(scale * cfg.probe_alpha3_rad / dev.max_delta[0], 1.0)
-        r = min(scale * cfg.probe_rho_m / dev.max_delta[1], 1.0)
-        series = [np.array([a, 0.0]), np.array([-a, 0.0]), np.array([0.0, r]), np.array([0.0, -r])]
+        if cfg.probe_action is None:  # the paper's: joint moves over each input's |a| = 1 step
+            joint = (cfg.probe_alpha3_rad, cfg.probe_rho_m)
+            sizes = [min(scale * p / d, 1.0) for p, d in zip(joint, dev.max_delta, strict=True)]
+        else:
+            sizes = [min(scale * cfg.probe_action, 1.0)] * self.n_actions
+        series = []
+        for j, size in enumerate(sizes):
+            for signed in (size, -size):
+                move = np.zeros(self.n_actions)
+                move[j] = signed
+                series.append(move)
         return [m for _ in range(cfg.probe_series) for m in series]
 
     def _features(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tracked tip s and target s* in px from the normalized Coords observation."""
-        size = np.array([self.device.width_px, self.device.height_px], dtype=np.float64)
-        return (obs[0:2] + 1.0) * size / 2.0, (obs[2:4] + 1.0) * size / 2.0
+        """Tracked tip s and target s* in feature units (px or µm) from the observation."""
+        m = self.device.n_features
+        tip, target = obs[0:m], obs[m : 2 * m]
+        return (tip + self._offset) * self._scale, (target + self._offset) * self._scale
 
     def _act(self, c: _Controller, obs: np.ndarray) -> np.ndarray:
         s, target = self._features(obs)
@@ -196,11 +292,11 @@ class VisualServoPolicy:
         c.last_s, c.last_action = s, action
         return action.astype(np.float32)
 
-    def _learn(self, c: _Controller, ds_px: np.ndarray, da: np.ndarray) -> None:
+    def _learn(self, c: _Controller, ds: np.ndarray, da: np.ndarray) -> None:
         if c.phase == "probe":
-            c.deltas.append((ds_px, da))
+            c.deltas.append((ds, da))
         elif c.phase == "servo" and self.config.broyden and c.jacobian is not None:
-            c.secant_ds, c.secant_da = c.secant_ds + ds_px, c.secant_da + da
+            c.secant_ds, c.secant_da = c.secant_ds + ds, c.secant_da + da
             self._broyden(c)
 
     def _broyden(self, c: _Controller) -> None:
@@ -211,9 +307,10 @@ class VisualServoPolicy:
             or np.linalg.norm(ds) < cfg.broyden_min_motion_px
         ):
             return
-        c.secant_ds, c.secant_da = np.zeros(2), np.zeros(2)
+        c.secant_ds, c.secant_da = np.zeros_like(ds), np.zeros_like(da)
         updated = c.jacobian + np.outer(ds - c.jacobian @ da, da) / (da @ da)
-        if np.sign(np.linalg.det(updated)) != np.sign(np.linalg.det(c.jacobian)):
+        square = updated.shape[0] == updated.shape[1]  # a non-square Ĵ has no det to guard
+        if square and np.sign(np.linalg.det(updated)) != np.sign(np.linalg.det(c.jacobian)):
             return  # a secant through quantization steps or backlash, not the plant
         c.jacobian = updated
         if _condition(c.jacobian) > cfg.max_condition:
@@ -239,17 +336,20 @@ class VisualServoPolicy:
         return np.clip(action, -1.0, 1.0)
 
     def _error(self, s: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, float]:
-        """The error s − s* in the units of Ĵ (px, the task's axes) and its norm in µm."""
-        e_px = (s - target) * self._mask
-        return e_px, float(np.linalg.norm(e_px * self._um_per_px))
+        """The error s − s* in the units of Ĵ (the task's features) and its norm in µm."""
+        e = (s - target) * self._mask
+        return e, float(np.linalg.norm(e * self._unit_um))
 
     @staticmethod
     def _solve(jacobian: np.ndarray, e: np.ndarray) -> np.ndarray:
-        """Ĵ⁻¹ e (Ĵ square and, by the condition guard, well conditioned)."""
-        return np.linalg.solve(jacobian, e)
+        """Ĵ⁺ e: Ĵ⁻¹ e for a square Ĵ (well conditioned, by the condition guard), else the
+        pseudo-inverse's (k > m: the least-norm command)."""
+        if jacobian.shape[0] == jacobian.shape[1]:
+            return np.linalg.solve(jacobian, e)
+        return np.linalg.pinv(jacobian) @ e
 
     def _estimate(self, c: _Controller) -> None:
-        """Ĵ columns: average of Δs / Δa over the probing moves of each joint."""
+        """Ĵ columns: average of Δs / Δa over the probing moves of each input."""
         cols = []
         for j in range(self.n_actions):
             moves = [(ds, da[j]) for ds, da in c.deltas if da[j] != 0.0]

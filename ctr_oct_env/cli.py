@@ -301,54 +301,32 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_train)
 
 
-def _evaluate3d(args: argparse.Namespace) -> int:
-    """``ctr-oct evaluate --env CTROCT3D-...``: the 3-D protocol (agents/evaluate3d.py); each
-    policy runs on the 3-D id it observes."""
-    from ctr_oct_env.agents.evaluate3d import HEADER, evaluate3d, table
-    from ctr_oct_env.evaluation import markdown_table
-
-    unset = {"seeds": None, "config": None, "tolerance_um": None, "publish": None,
-             "per_sample": False}  # fmt: skip
-    given = [f"--{k.replace('_', '-')}" for k, v in unset.items() if getattr(args, k) != v]
-    if given:
-        raise ValueError(f"the 3-D evaluation takes --policies, --episodes, --split, --task and "
-                         f"--nominal-only only (got {' '.join(given)}); publish with "
-                         "`ctr-oct bench eval3d --publish`")  # fmt: skip
-    if args.episodes < 1:
-        raise ValueError("--episodes must be at least 1")
-    conditions = ("nominal",) if args.nominal_only else ("nominal", "randomized")
-    result = evaluate3d(args.policies, args.episodes, conditions, args.env, split=args.split,
-                        task=args.task)  # fmt: skip
-    seeds = result["seeds"]
-    print(f"{args.split} seeds {seeds[0]}-{seeds[-1]}, {args.episodes} episodes per policy and "
-          f"condition, task {result['task']}\n")  # fmt: skip
-    for condition, summary in result["summary"].items():
-        print(f"{condition}:\n\n{markdown_table(HEADER, table(summary))}")
-    return 0
-
-
 def _evaluate(args: argparse.Namespace) -> int:
-    if args.env is not None and args.env.startswith("CTROCT3D-"):
-        return _evaluate3d(args)
     from ctr_oct_env.agents.evaluate import (
-        DEFAULT_POLICIES,
         evaluate,
         legend,
         publish_results,
         publish_samples,
+        publish_tolerance,
         sample_conditions,
     )
+    from ctr_oct_env.registration import VOLUME_IDS
 
     if args.split != "test" and (args.seeds or args.publish):
         raise ValueError(f"--split {args.split} takes neither --seeds nor --publish (published "
                          "figures are measured on the test split)")  # fmt: skip
+    custom = args.env or args.seeds or args.task or args.config
+    if args.publish and (custom or (args.policies and not args.per_sample)
+                         or (args.nominal_only and args.tolerance_um is None)):  # fmt: skip
+        raise ValueError("--publish takes the default protocol only (no --policies, --env, ...; "
+                         "the volume's tables: `ctr-oct bench eval3d --publish`)")  # fmt: skip
     conditions = ("nominal",) if args.nominal_only else ("nominal", "randomized")
     if args.per_sample:
         if args.nominal_only or args.tolerance_um is not None:
             raise ValueError("--per-sample takes neither --nominal-only nor --tolerance-um")
-        conditions = ("nominal", *sample_conditions(args.config))
+        conditions = ("nominal", *sample_conditions(args.config, args.env in VOLUME_IDS))
     md, result = evaluate(
-        policies=args.policies or DEFAULT_POLICIES,
+        policies=args.policies,
         env_id=args.env,
         episodes=args.episodes,
         seeds=args.seeds,
@@ -361,39 +339,29 @@ def _evaluate(args: argparse.Namespace) -> int:
         say=lambda line: print(line, file=sys.stderr, flush=True),
         split=args.split,
     )
+    seeds = result["meta"]["seeds"]
+    task = args.task or "from the config"
+    print(f"{args.split if not args.seeds else 'given'} seeds {seeds[0]}-{seeds[-1]}, "
+          f"{len(seeds)} episodes per policy and condition, task {task}")  # fmt: skip
     print(md)
     print(legend(result["meta"]))
     print(f"report written to {args.out}/report.md")
+    command = f"ctr-oct evaluate --episodes {args.episodes}"
     if args.publish and args.tolerance_um is not None:
-        _publish_tolerance(args, result)
+        command += f" --tolerance-um {args.tolerance_um:g}"
+        command += " --nominal-only --publish" if args.nominal_only else " --publish"
+        name = publish_tolerance(result, command, Path(args.publish))
+        print(f"published {name} to {args.publish}/")
     elif args.publish and args.per_sample:
-        if args.env or args.seeds or args.task or args.config:
-            raise ValueError("--publish takes the default protocol only (no --env, --seeds, ...)")
-        command = f"ctr-oct evaluate --episodes {args.episodes} --per-sample"
+        command += " --per-sample"
         if args.policies:
             command += " --policies " + " ".join(args.policies)
         publish_samples(result, command + " --publish", Path(args.publish))
         print(f"published eval_samples to {args.publish}/")
     elif args.publish:
-        if args.policies or args.env or args.seeds or args.task or args.config or args.nominal_only:
-            raise ValueError(
-                "--publish takes the default protocol only (no --policies, --env, ...)"
-            )
-        command = f"ctr-oct evaluate --episodes {args.episodes} --publish"
-        publish_results(result, Path(args.out), command, Path(args.publish))
+        publish_results(result, Path(args.out), command + " --publish", Path(args.publish))
         print(f"published the evaluation fragments to {args.publish}/")
     return 0
-
-
-def _publish_tolerance(args: argparse.Namespace, result: dict) -> None:
-    from ctr_oct_env.agents.evaluate import publish_tolerance
-
-    if args.policies or args.env or args.seeds or args.task or args.config:
-        raise ValueError("--publish takes the default protocol only (no --policies, --env, ...)")
-    command = f"ctr-oct evaluate --episodes {args.episodes} --tolerance-um {args.tolerance_um:g}"
-    command += " --nominal-only --publish" if args.nominal_only else " --publish"
-    name = publish_tolerance(result, command, Path(args.publish))
-    print(f"published {name} to {args.publish}/")
 
 
 def _add_evaluate(sub: argparse._SubParsersAction) -> None:
@@ -413,10 +381,11 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--env",
         default=None,
-        help="run every policy on this env id "
-        "(default: each policy's own: servo and Coords agents on CTROCT-Coords-v1); "
-        "CTROCT3D-Coords-v1 runs the 3-D protocol (servo3d, servo3d-fast, servo3d-tuned, "
-        "sac3d, ...)",
+        help="the id to run on, any plane or volume id: on a Coords id each policy runs on the "
+        "id it observes at that version (pixel agents on the Image id), on another id only the "
+        "policies that observe it (default: each policy's own, latest version); "
+        "CTROCT3D-Coords-v1 runs the volume's task (default policies servo3d, servo3d-fast, "
+        "servo3d-tuned and the shipped volume models)",
     )
     p.add_argument(
         "--policies",
@@ -424,9 +393,10 @@ def _add_evaluate(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="POLICY",
         help="servo, servo-broyden, servo-adaptive, servo-broyden-adaptive, servo-tuned, "
-        "ppo, sac, pixel (shipped) or model folders / zips (a run folder: its final model.zip); "
+        "ppo, sac, pixel, tolerance; servo3d, servo3d-fast, servo3d-tuned, sac3d, ppo3d, pixel3d "
+        "(shipped) or model folders / zips (a run folder: its final model.zip); "
         "a Coords agent + '+finish' (ppo+finish) runs with the Jacobian finisher "
-        f"(default: {' '.join(DEFAULT_POLICIES)})",
+        f"(default: {' '.join(DEFAULT_POLICIES)}; on a volume id its servos and shipped models)",
     )
     p.add_argument("--episodes", type=int, default=100, help="held-out episodes per policy")
     p.add_argument(

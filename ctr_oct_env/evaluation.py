@@ -433,6 +433,7 @@ def aggregate(outcomes: Sequence[Outcome]) -> dict[str, Any]:
     steps = np.array([r.steps for r in recs], dtype=float)
     probe = np.array([r.probe_steps for r in recs], dtype=float)
     to_success = np.array([r.steps for r in recs if r.success], dtype=float)
+    bench_to_success = np.array([r.bench_s for r in recs if r.success], dtype=float)
     finite = final[np.isfinite(final)]
     straight = np.array([r.path_straightness for r in recs], dtype=float)
     straight = straight[np.isfinite(straight)]
@@ -449,6 +450,7 @@ def aggregate(outcomes: Sequence[Outcome]) -> dict[str, Any]:
         "iterations_without_probing_mean": float((steps - probe).mean()) if recs else nan,
         "iterations_to_success_median": stats.estimate(to_success, stats.median),
         "iterations_to_success_iqm": stats.estimate(to_success, stats.iqm),
+        "bench_s_to_success_median": stats.estimate(bench_to_success, stats.median),
         "probe_steps_mean": float(probe.mean()) if recs else nan,
         "straightness_median": float(np.median(straight)) if straight.size else nan,
         "tracking_losses": int(sum(r.reason == LOST for r in recs)),

@@ -10,10 +10,10 @@ scaling (:meth:`JointSet.command`: an action in [-1, 1]^k times the per-input in
 in the B-scan frame by central differences of the kinematics (µm per rad, µm per m).
 
 The paper's 2-D task is the set :data:`PAPER_INPUTS` = (α3, ρ2 = ρ3) (on n tubes
-:func:`paper_inputs`: the innermost rotation and the two innermost translations) with fixed
-increments (``step``, rad and m); the 3-D task's sets are scaled from the home Jacobian instead
-(every input moves the tip the same distance at |a| = 1, see
-``ctr_oct_env.envs.base3d.action_scale``).
+:func:`paper_inputs`: the innermost rotation and the two innermost translations; on a robot
+:func:`paper_joint_set`, its map (α3, ρ) ↔ q) with fixed increments (``step``, rad and m);
+the 3-D task's sets are scaled from the home Jacobian instead (every input moves the tip the
+same distance at |a| = 1, see ``ctr_oct_env.envs.base3d.action_scale``).
 
 The conditioning of a set (:func:`conditioning`) is computed on the *column-normalised*
 Jacobian: each column divided by its norm, so the figure does not depend on the units or the
@@ -26,12 +26,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 from itertools import combinations
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from ctr_oct_env.config import StrictModel
+
+if TYPE_CHECKING:
+    from ctr_oct_env.kinematics import RobotConfig
 
 __all__ = [
     "INPUTS",
@@ -44,6 +47,7 @@ __all__ = [
     "conditioning",
     "inputs_of",
     "paper_inputs",
+    "paper_joint_set",
     "tip_jacobian",
     "volume_inputs",
 ]
@@ -223,6 +227,15 @@ class JointSet:
     def fd_steps(self) -> np.ndarray:
         """Central-difference step of each input (rad or m)."""
         return np.where(self.rotary, FD_STEP["rad"], FD_STEP["m"])
+
+
+def paper_joint_set(robot: RobotConfig | int) -> JointSet:
+    """The paper's task inputs (:func:`paper_inputs`: α3, ρ2 = ρ3 on three tubes) on a robot, or
+    on an n-tube robot (an int) at its home (every joint 0): ``.q([α rad, ρ m])`` gives the joints
+    (2n,), ``.u(q)`` the inputs back; no action scaling (the env's is ``EnvConfig.joints``)."""
+    n_tubes = robot if isinstance(robot, int) else robot.n_tubes
+    q_home = np.zeros(2 * n_tubes) if isinstance(robot, int) else robot.q_home
+    return JointSet(JointSetConfig(inputs=paper_inputs(n_tubes)), q_home)
 
 
 def tip_jacobian(tip_um: Callable[[np.ndarray], np.ndarray], joints: JointSet,

@@ -24,6 +24,7 @@ from pydantic import Field, field_validator
 
 from ctr_oct_env.actuators import ActuatorConfig, ActuatorResult, Actuators
 from ctr_oct_env.config import StrictModel
+from ctr_oct_env.joints import paper_joint_set
 from ctr_oct_env.kinematics import KinematicsName, RobotConfig, make_kinematics
 from ctr_oct_env.oct import (
     Episode,
@@ -148,11 +149,11 @@ def default_probe(config: SimConfig, kinematics: Any | None = None) -> ProbePose
     """
     robot = config.robot
     kin = kinematics or make_kinematics(config.kinematics, robot)
-    home = robot.task_from_q(robot.q_home)
+    task = paper_joint_set(robot)
+    home = task.u(robot.q_home)
 
     def fiber_tip(alpha3: float, rho: float) -> np.ndarray:
-        q = robot.q_from_task(alpha3, rho)
-        return scene_from_backbone(kin.solve(q), config.fiber).fiber_tip_m
+        return scene_from_backbone(kin.solve(task.q([alpha3, rho])), config.fiber).fiber_tip_m
 
     tip = fiber_tip(*home)
     da, dr = np.array([_FD_ALPHA_RAD, 0.0]), np.array([0.0, _FD_RHO_M])

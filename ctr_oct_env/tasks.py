@@ -33,13 +33,13 @@ sizes (6.0 and 10.1 µm/px by default).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, SerializerFunctionWrapHandler, model_serializer, model_validator
 
 from ctr_oct_env.config import StrictModel
-from ctr_oct_env.joints import JointSet, JointSetConfig, paper_inputs, tip_jacobian
+from ctr_oct_env.joints import JointSet, paper_joint_set, tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
 
 if TYPE_CHECKING:
@@ -77,7 +77,15 @@ class NoStartFound(RuntimeError):
     (its probe pose, robot or sample) leaves too little of the workspace in view."""
 
 class TaskRules(StrictModel):
-    """The rules and reward weights every task shares (one definition for plane and volume)."""
+    """The rules and reward weights every task shares (one definition for plane and volume).
+
+    ``surface_clearance_um`` keeps starts and targets clear of the episode's sample (the
+    simulator has no tissue contact: a fiber pressed into a sample would deform it, and the
+    renderer would draw the fiber through it); the episode's sample is then drawn before its
+    start. On in a volume (170 µm); off (0) in the plane, whose ids draw their sample after the
+    start: on by default there it would change their starts and random streams, a behaviour
+    change for a new env version.
+    """
 
     tolerance_um: float = Field(30.0, gt=0, description="success radius ξ, µm")
     min_target_distance_um: float = Field(150.0, ge=0, description="start-target distance, µm")
@@ -97,6 +105,12 @@ class TaskRules(StrictModel):
     observe_tolerance: bool = Field(
         False, description="the Coords observation ends with the episode's ξ, log-scaled "
         "(log10(ξ / 10 µm), 1-100 µm onto [-1, 1]): one agent, ξ chosen at gym.make",
+    )
+    surface_clearance_um: float = Field(
+        0.0,
+        ge=0,
+        description="starts/targets: the fiber end's axis this far above the sample surface "
+        "within ± this laterally, µm (0: off, the plane's default)",
     )
 
     @model_validator(mode="after")
@@ -137,14 +151,22 @@ class TaskConfig(TaskRules):
         """A start or target this far out of the plane (m) is allowed."""
         return abs(z_m) <= self.max_out_of_plane_m
 
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # off, the clearance is left out of a dump: dumped configs (and the benchmark's run
+        # fingerprints of them) stay those of before the plane had the field
+        data = handler(self)
+        if self.surface_clearance_um == 0.0:
+            data.pop("surface_clearance_um", None)
+        return data
+
 
 class Task3DConfig(TaskRules):
     """The task in the volume: a target point anywhere; starts and targets drawn in the actuated
     inputs, each within the range that moves the tip ``tip_range_um`` at home (inputs with slow
     tip motion get a wide range), within ``max_out_of_plane_um`` of the plane and with the fiber
-    end's axis ``surface_clearance_um`` above the sample surface (the simulator has no tissue
-    contact: a fiber pressed into a sample would deform it, and the renderer would draw the
-    fiber through it)."""
+    end's axis ``surface_clearance_um`` above the sample surface (on by default here, see
+    :class:`TaskRules`)."""
 
     AXES: ClassVar[str] = "xyz"
 
@@ -157,7 +179,7 @@ class Task3DConfig(TaskRules):
     surface_clearance_um: float = Field(
         170.0, ge=0,
         description="starts/targets: the fiber end's axis this far above the sample surface "
-        "within ± this laterally, µm (the fiber's 120 µm radius plus 50 µm; 0 disables)",
+        "within ± this laterally, µm (the fiber's 120 µm radius plus 50 µm; 0: off)",
     )
 
     @model_validator(mode="after")
@@ -320,12 +342,12 @@ class PositioningTask:
         ``min_target_distance_um`` from the start; in the plane moved along the protocol's axes
         only (its inputs redrawn around home on the free axes). ``joints`` default to the
         paper's (α3, ρ2 = ρ3), ``half`` to :meth:`input_ranges`; ``surface_px`` (W,): the
-        episode's sample surface row per column, for the volume's clearance test (None: none).
+        episode's sample surface row per column, for the clearance test (None: none; see
+        :attr:`draws_sample_first`).
         """
         cfg = self.config
         if joints is None:
-            joints = JointSet(JointSetConfig(inputs=paper_inputs(sim.robot.n_tubes)),
-                              sim.robot.q_home)
+            joints = paper_joint_set(sim.robot)
         half = self.input_ranges(sim, joints) if half is None else half
         home = np.zeros(joints.k)
         start_u, start_tip, q_start = self._draw(sim, joints, rng, half, home, None, surface_px)
@@ -343,10 +365,17 @@ class PositioningTask:
             f"widen {self._ranges_named()} or lower task.min_target_distance_um"
         )
 
+    @property
+    def draws_sample_first(self) -> bool:
+        """Whether an episode draws its sample before its start and target, so that
+        :meth:`sample` can keep them clear of its surface: when the clearance is on, and in a
+        volume always (its random stream since the rule came, clearance on or off)."""
+        return self.volume or self.config.surface_clearance_um > 0.0
+
     def clear_of_surface(self, tip: np.ndarray, surface_px: np.ndarray | None) -> bool:
         """Whether the tip [x_px, y_px, ...] is ``surface_clearance_um`` above the surface rows
-        ``surface_px`` (W,) over the columns within that distance of it (a volume task's)."""
-        clearance = getattr(self.config, "surface_clearance_um", 0.0)
+        ``surface_px`` (W,) over the columns within that distance of it (True when off)."""
+        clearance = self.config.surface_clearance_um
         if surface_px is None or clearance == 0.0:
             return True
         px_x, px_y = self.scale_um[:2]
@@ -381,7 +410,7 @@ class PositioningTask:
         raise NoStartFound(
             f"no configuration with the tip in view found in {cfg.max_tries} draws; check the "
             f"probe pose or narrow {self._ranges_named()}"
-            + (" or lower task.surface_clearance_um" if self.volume else "")
+            + (" or lower task.surface_clearance_um" if cfg.surface_clearance_um else "")
         )
 
     def _ranges_named(self) -> str:

@@ -11,9 +11,11 @@ import pytest
 
 from ctr_oct_env.actuators import ActuatorConfig, Actuators, drive_error
 from ctr_oct_env.config import ConfigError
+from ctr_oct_env.joints import paper_joint_set
 from ctr_oct_env.kinematics import JointLimitError, RobotConfig
 
 ROBOT = RobotConfig()
+task_q = paper_joint_set(ROBOT).q  # joints (6,) of the paper's inputs [α3 rad, ρ m]
 ROOT = Path(__file__).resolve().parents[1]
 ALL_OFF = dict(
     quantization=False, lead_error=False, backlash=False, hysteresis=False, velocity_limit=False,
@@ -30,7 +32,7 @@ def _error_curve(act: Actuators, rho: np.ndarray) -> np.ndarray:
     """Actual minus commanded ρ3 (m) on one slow forward sweep over ``rho`` (m)."""
     out = []
     for r in rho:
-        out.append(act.command(ROBOT.q_from_task(0.0, r)).q_actual[5] - r)
+        out.append(act.command(task_q([0.0, r])).q_actual[5] - r)
     return np.array(out)
 
 
@@ -53,7 +55,7 @@ def test_bad_config_values_are_named() -> None:
 
 def test_all_effects_off_is_identity() -> None:
     act = _act()
-    q = ROBOT.q_from_task(2.345678, 0.0123456)
+    q = task_q([2.345678, 0.0123456])
     res = act.command(q, np.random.default_rng(0))
     np.testing.assert_array_equal(res.q_commanded, q)
     np.testing.assert_array_equal(res.q_actual, q)
@@ -61,15 +63,15 @@ def test_all_effects_off_is_identity() -> None:
 
 
 def test_resolution_is_the_microstep_and_switch() -> None:
-    q = ROBOT.q_from_task(0.0101, 0.00100712)
+    q = task_q([0.0101, 0.00100712])
     res = _act(quantization=True).command(q)
     assert res.q_actual[4] == pytest.approx(round(0.0101 / RES_RAD) * RES_RAD, abs=1e-15)
     assert res.q_actual[5] == pytest.approx(2014 * RES_M, abs=1e-15)  # 1.00712 mm → 1.0070 mm
     assert abs(res.q_actual[5] - q[5]) <= 0.5 * RES_M
     np.testing.assert_array_equal(res.q_commanded, q)  # quantization is after the command
     act = _act(quantization=True)  # a 1 µm move is resolved (the old model stepped 16 µm)
-    a = act.command(ROBOT.q_from_task(0.0, 5e-6)).q_actual[5]
-    b = act.command(ROBOT.q_from_task(0.0, 6e-6)).q_actual[5]
+    a = act.command(task_q([0.0, 5e-6])).q_actual[5]
+    b = act.command(task_q([0.0, 6e-6])).q_actual[5]
     assert b - a == pytest.approx(1e-6, abs=1e-15)
 
 
@@ -88,12 +90,12 @@ def test_drive_error_is_repeatable_within_the_paper_accuracy() -> None:
     # the stage does what the curve says, and the same again on a second pass (repeatable)
     act = _act(lead_error=True, quantization=True)
     rho = np.linspace(-0.012, 0.02, 321)  # the reach of ρ2 = ρ3 in these joint limits
-    act.reset(ROBOT.q_from_task(0.0, rho[0]))
+    act.reset(task_q([0.0, rho[0]]))
     first = _error_curve(act, rho)
     np.testing.assert_allclose(first, drive_error(act.config, ROBOT, 5, rho), atol=1e-15)
-    act.reset(ROBOT.q_from_task(0.0, rho[0]))
+    act.reset(task_q([0.0, rho[0]]))
     np.testing.assert_array_equal(_error_curve(act, rho), first)
-    off = _act(lead_error=False).command(ROBOT.q_from_task(0.0, 0.01234))
+    off = _act(lead_error=False).command(task_q([0.0, 0.01234]))
     assert off.q_actual[5] == 0.01234
 
 
@@ -101,7 +103,7 @@ def test_rotary_drive_error_is_eccentricity_plus_worm_turn() -> None:
     act = _act(lead_error=True)
     cfg = act.config
     for alpha in (math.pi / 2, 1.0, -2.5):
-        got = act.command(ROBOT.q_from_task(alpha, 0.0)).q_actual[4] - alpha
+        got = act.command(task_q([alpha, 0.0])).q_actual[4] - alpha
         want = cfg.rotary_wave_error_rad * math.sin(alpha) + cfg.rotary_periodic_error_rad * (
             math.sin(2 * math.pi * alpha / cfg.worm_period_rad))
         assert got == pytest.approx(want, abs=1e-15)
@@ -110,45 +112,45 @@ def test_rotary_drive_error_is_eccentricity_plus_worm_turn() -> None:
 def test_linear_backlash_dead_band_on_reversal() -> None:
     w = 10e-6
     act = _act(backlash=True, linear_backlash_m=w)
-    up = act.command(ROBOT.q_from_task(0.0, 1e-3)).q_actual[5]
+    up = act.command(task_q([0.0, 1e-3])).q_actual[5]
     assert up == pytest.approx(1e-3 - w / 2, abs=1e-15)  # lags by half the band going up
-    back = act.command(ROBOT.q_from_task(0.0, 1e-3 - 8e-6)).q_actual[5]
+    back = act.command(task_q([0.0, 1e-3 - 8e-6])).q_actual[5]
     assert back == pytest.approx(up, abs=1e-15)  # reversal inside the dead band: no motion
-    down = act.command(ROBOT.q_from_task(0.0, 0.5e-3)).q_actual[5]
+    down = act.command(task_q([0.0, 0.5e-3])).q_actual[5]
     assert down == pytest.approx(0.5e-3 + w / 2, abs=1e-15)
-    off = _act(backlash=False, linear_backlash_m=w).command(ROBOT.q_from_task(0.0, 1e-3))
+    off = _act(backlash=False, linear_backlash_m=w).command(task_q([0.0, 1e-3]))
     assert off.q_actual[5] == 1e-3
 
 
 def test_rotary_hysteresis_play_and_switch() -> None:
     h = math.radians(0.05)
     act = _act(hysteresis=True, rotary_hysteresis_rad=h)
-    a = act.command(ROBOT.q_from_task(0.05, 0.0)).q_actual[4]
+    a = act.command(task_q([0.05, 0.0])).q_actual[4]
     assert a == pytest.approx(0.05 - h / 2, abs=1e-15)
-    b = act.command(ROBOT.q_from_task(0.05 - 0.5 * h, 0.0)).q_actual[4]
+    b = act.command(task_q([0.05 - 0.5 * h, 0.0])).q_actual[4]
     assert b == pytest.approx(a, abs=1e-15)
-    off = _act(hysteresis=False).command(ROBOT.q_from_task(0.05, 0.0))
+    off = _act(hysteresis=False).command(task_q([0.05, 0.0]))
     assert off.q_actual[4] == 0.05
 
 
 def test_velocity_limit_clips_and_reports() -> None:
     act = _act(velocity_limit=True, max_linear_step_m=1e-3, max_rotary_step_rad=0.1)
-    res = act.command(ROBOT.q_from_task(0.5, 3e-3))
-    np.testing.assert_allclose(res.q_commanded, ROBOT.q_from_task(0.1, 1e-3), atol=1e-15)
+    res = act.command(task_q([0.5, 3e-3]))
+    np.testing.assert_allclose(res.q_commanded, task_q([0.1, 1e-3]), atol=1e-15)
     np.testing.assert_array_equal(res.limited, [False, False, False, True, True, True])
-    res2 = act.command(ROBOT.q_from_task(0.5, 3e-3))
+    res2 = act.command(task_q([0.5, 3e-3]))
     assert res2.q_commanded[4] == pytest.approx(0.2)
-    small = act.command(ROBOT.q_from_task(0.25, 2.5e-3))  # within one step: not limited
-    np.testing.assert_allclose(small.q_commanded, ROBOT.q_from_task(0.25, 2.5e-3), atol=1e-15)
+    small = act.command(task_q([0.25, 2.5e-3]))  # within one step: not limited
+    np.testing.assert_allclose(small.q_commanded, task_q([0.25, 2.5e-3]), atol=1e-15)
     assert not small.limited.any()
-    off = _act(velocity_limit=False).command(ROBOT.q_from_task(0.5, 3e-3))
+    off = _act(velocity_limit=False).command(task_q([0.5, 3e-3]))
     assert not off.limited.any()
 
 
 def test_joint_limit_stops_the_linear_stages_and_reports() -> None:
     act = _act()
-    res = act.command(ROBOT.q_from_task(0.2, -0.03))
-    np.testing.assert_allclose(res.q_commanded, ROBOT.q_from_task(0.2, -0.015), atol=1e-14)
+    res = act.command(task_q([0.2, -0.03]))
+    np.testing.assert_allclose(res.q_commanded, task_q([0.2, -0.015]), atol=1e-14)
     assert res.q_commanded[1] == 0.0  # tube 1 is held
     np.testing.assert_array_equal(res.limited, [False, False, False, True, False, True])
     a, b, names = ROBOT.limit_constraints
@@ -160,7 +162,7 @@ def test_joint_limit_stops_the_linear_stages_and_reports() -> None:
 
 def test_scatter_only_from_the_generator_and_only_on_moves() -> None:
     act1, act2 = _act(repeatability=True), _act(repeatability=True)
-    q = ROBOT.q_from_task(0.1, 1e-3)
+    q = task_q([0.1, 1e-3])
     r1 = act1.command(q, np.random.default_rng(7))
     r2 = act2.command(q, np.random.default_rng(7))
     np.testing.assert_array_equal(r1.q_actual, r2.q_actual)
@@ -170,7 +172,7 @@ def test_scatter_only_from_the_generator_and_only_on_moves() -> None:
     rng = np.random.default_rng(8)
     dev = []
     for k in range(2000):  # a fresh move each time, back and forth
-        target = q if k % 2 else ROBOT.q_from_task(0.2, 2e-3)
+        target = q if k % 2 else task_q([0.2, 2e-3])
         dev.append(act.command(target, rng).q_actual - target)
     dev = np.array(dev)
     assert np.std(dev[:, 5]) == pytest.approx(0.5e-6, rel=0.1)  # σ = R / 4, R = 2 µm
@@ -189,8 +191,7 @@ def test_reset_seeds_the_scatter_stream_from_one_draw() -> None:
     for _ in range(2):
         act, env_rng = _act(repeatability=True), np.random.default_rng(11)
         act.reset(ROBOT.q_home, env_rng)
-        runs.append([act.command(ROBOT.q_from_task(0.01 * k, 1e-5 * k)).q_actual
-                     for k in range(1, 6)])
+        runs.append([act.command(task_q([0.01 * k, 1e-5 * k])).q_actual for k in range(1, 6)])
     np.testing.assert_array_equal(runs[0], runs[1])
     probe = np.random.default_rng(11)
     probe.integers(2**62)  # exactly one draw taken from the env's stream
@@ -206,12 +207,12 @@ def test_a_closed_loop_positions_below_the_accuracy() -> None:
     rng = np.random.default_rng(3)
     errs_open, errs_closed = [], []
     for target in rng.uniform(-0.01, 0.018, size=20):  # within the reach of ρ2 = ρ3
-        cmd = ROBOT.q_from_task(0.0, target)
+        cmd = task_q([0.0, target])
         for _ in range(30):  # open loop: command the target until the stages get there
             act.command(cmd, rng)
         errs_open.append(act.q_actual[5] - target)
         for _ in range(40):
-            cmd = ROBOT.q_from_task(0.0, cmd[5] + 0.5 * (target - act.q_actual[5]))
+            cmd = task_q([0.0, cmd[5] + 0.5 * (target - act.q_actual[5])])
             act.command(cmd, rng)
         errs_closed.append(act.q_actual[5] - target)
     assert np.max(np.abs(errs_open)) > 4e-6  # open loop: drive error + backlash
@@ -223,7 +224,7 @@ def test_defaults_stay_within_limits_on_a_random_walk() -> None:
     rng = np.random.default_rng(1)
     target = ROBOT.q_home
     for _ in range(300):
-        target = ROBOT.q_from_task(target[4] + rng.normal(0, 0.05), target[5] + rng.normal(0, 2e-3))
+        target = task_q([target[4] + rng.normal(0, 0.05), target[5] + rng.normal(0, 2e-3)])
         res = act.command(target, rng)
         assert ROBOT.is_within_limits(res.q_commanded) and ROBOT.is_within_limits(res.q_actual)
         assert np.max(np.abs(res.q_actual - res.q_commanded)[1::2]) < 30e-6
@@ -235,8 +236,8 @@ def test_bad_targets_and_reset() -> None:
     with pytest.raises(JointLimitError):
         act.command(np.full(6, np.nan))
     with pytest.raises(JointLimitError):
-        act.reset(ROBOT.q_from_task(0.0, 0.05))
-    q = ROBOT.q_from_task(0.3, 0.01)
+        act.reset(task_q([0.0, 0.05]))
+    q = task_q([0.3, 0.01])
     act.reset(q)
     np.testing.assert_array_equal(act.q_commanded, q)
     assert np.max(np.abs(act.q_actual - q)[1::2]) < 16e-6  # where the stages really stand

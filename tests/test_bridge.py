@@ -26,6 +26,7 @@ from ctr_oct_env.bridge.faults import FaultyLink
 from ctr_oct_env.bridge.frames import FrameAssembler
 from ctr_oct_env.bridge.transport import Endpoint, bench_time_us, parse_udp_url
 from ctr_oct_env.envs import EnvConfig
+from ctr_oct_env.joints import paper_joint_set
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOT, IMAGING = ("127.0.0.1", 1), ("127.0.0.1", 2)
@@ -456,7 +457,8 @@ def test_commands_never_leave_the_joint_or_velocity_limits(direction: float) -> 
     })  # fmt: skip
     robot = cfg.sim.robot
     lo, hi = robot.task_rho_limits_m()
-    q0 = robot.q_from_task(0.0, (hi if direction > 0 else lo) - direction * 1e-3)
+    task = paper_joint_set(robot)
+    q0 = task.q([0.0, (hi if direction > 0 else lo) - direction * 1e-3])
     settings = FAST.replace(max_iterations=12)
     ep, bench, _ = run_scripted(Recorder((direction, direction)), cfg, q0, settings)
     max_step = step_limits(cfg.sim.actuators, robot.n_tubes)
@@ -464,7 +466,7 @@ def test_commands_never_leave_the_joint_or_velocity_limits(direction: float) -> 
     for cmd in bench.commands():
         assert command_allowed(robot, q_from, cmd.q_target, max_step)
         q_from = cmd.q_target
-    rho = [robot.task_from_q(c.q_target)[1] for c in bench.commands()]
+    rho = [task.u(c.q_target)[1] for c in bench.commands()]
     assert rho[-1] == pytest.approx(hi if direction > 0 else lo, abs=1e-12)
     assert all(r.limited for r in ep.records[:-1]) and ep.counts["commands_limited"] == 12
 
@@ -541,7 +543,8 @@ def test_the_action_scaling_is_the_envs() -> None:
             env._joint_target(np.array(bad))
 
 
-BENCH_IDS = ["CTROCT-Coords-v1", "CTROCT-Goal-v1", "CTROCT-Image-v1", "CTROCT3D-Coords-v1"]
+BENCH_IDS = ["CTROCT-Coords-v1", "CTROCT-Goal-v1", "CTROCT-Image-v1", "CTROCT3D-Coords-v1",
+             "CTROCT3D-Goal-v1"]
 
 
 @pytest.mark.parametrize("env_id", BENCH_IDS)

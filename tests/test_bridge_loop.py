@@ -37,10 +37,10 @@ SEED = 1_000_000  # a held-out seed of ctr-oct evaluate
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def env_episode(env_id: str, policy, seed: int) -> dict:
+def env_episode(env_id: str, policy, seed: int, config=None) -> dict:
     """The in-process episode: tracked tips, actions, end, true final error (a volume's tips
     and target with their z)."""
-    env = gym.make(env_id)
+    env = gym.make(env_id, config=config)
     obs, info = env.reset(seed=seed)
     tip, goal = ("tracked", "target") if env.unwrapped.volume else ("tracked_px", "target_px")
     out = {"tracked": [info[tip]], "actions": [], "target": info[goal]}
@@ -90,24 +90,36 @@ def test_over_the_bridge_an_episode_equals_the_env_bit_for_bit(bench: SimBench) 
     assert report["robot"]["outside_limits"] == 0 and report["imaging"]["frames"] == len(tracked)
 
 
-def test_a_volume_episode_over_the_bridge_equals_the_3d_env_bit_for_bit() -> None:
-    """A C-scan bench: the tip's depth crosses the protocol (START and TIP carry z), the servo
-    over the volume's three inputs acts on the bench as in ``CTROCT3D-Coords-v1``."""
+# a plane with the volume's surface clearance, its home tip deep enough for the rule to act
+CLEAR_PLANE = {"sim": {"tip_depth_fraction": 0.5}, "task": {"surface_clearance_um": 170.0}}
+
+
+@pytest.mark.parametrize(
+    ("env_id", "servo", "overrides"),
+    [("CTROCT3D-Coords-v1", "servo3d", None), ("CTROCT-Coords-v1", "servo", CLEAR_PLANE)],
+)
+def test_an_episode_clear_of_the_surface_over_the_bridge_equals_the_env_bit_for_bit(
+    env_id: str, servo: str, overrides: dict | None
+) -> None:
+    """The robot node draws the sample before the start as the env does: a C-scan bench (the
+    tip's depth crosses the protocol, START and TIP carry z; the servo over the volume's three
+    inputs) and a plane with the surface clearance on act on the bench as in the env."""
     from ctr_oct_env.envs.base import versioned
 
-    env_id = "CTROCT3D-Coords-v1"
-    env = gym.make(env_id)
-    ref = env_episode(env_id, make_servo("servo3d", env), SEED)
-    config = versioned(EnvConfig.of_family(None, volume=True), 1)
+    env = gym.make(env_id, config=overrides)
+    volume = env.unwrapped.volume
+    ref = env_episode(env_id, make_servo(servo, env), SEED, overrides)
+    config = versioned(EnvConfig.of_family(overrides, volume=volume), 1)
     with SimBench(SimBenchConfig(env=config, frame_rate_hz=0, seed=SEED)) as b:
-        ctl = Controller(make_servo("servo3d", env), env_id, config, b.robot_address,
+        ctl = Controller(make_servo(servo, env), env_id, config, b.robot_address,
                          b.imaging_address, settings=PATIENT)  # fmt: skip
         try:
             ep = ctl.run_episode(0, ref["target"])
         finally:
             ctl.close()
         report = b.end_episode((ep.session, 0))
-    tracked = [np.array([r.tracked_x_px, r.tracked_y_px, r.tracked_z_m]) for r in ep.records]
+    tracked = [np.array([r.tracked_x_px, r.tracked_y_px, r.tracked_z_m][: 2 + volume])
+               for r in ep.records]  # fmt: skip
     assert (ep.reason, ep.iterations) == (ref["reason"], ref["steps"])
     assert np.array_equal(np.array(tracked), np.array(ref["tracked"]))
     assert np.array_equal(np.array([r.action for r in ep.records[:-1]]), np.array(ref["actions"]))

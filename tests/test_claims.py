@@ -18,9 +18,8 @@ import numpy as np
 import pytest
 
 import ctr_oct_env  # noqa: F401
-from ctr_oct_env.agents import evaluate3d
 from ctr_oct_env.agents.config import HELD_OUT_SEED
-from ctr_oct_env.agents.export import CHECK_EPISODES
+from ctr_oct_env.agents.export import check_episodes
 from ctr_oct_env.agents.loading import MODELS_DIR, SHIPPED
 from ctr_oct_env.agents.replay import (
     ACTION_ATOL,
@@ -47,7 +46,7 @@ def test_shipped_model_replays_its_claimed_episodes_open_loop(name: str) -> None
     those actions (within ACTION_ATOL) on the observations it is given."""
     claim = claimed(name)
     check = claim["check"]
-    count = evaluate3d.CHECK_EPISODES if name in evaluate3d.SHIPPED_3D else CHECK_EPISODES
+    count = check_episodes(claim["env_id"])
     assert check["seeds"] == list(range(HELD_OUT_SEED, HELD_OUT_SEED + count))
     assert claim["episodes"] >= count
     replay = replay_check(*model_env(MODELS_DIR / FOLDERS[name]), check)

@@ -61,7 +61,7 @@ def test_evaluate_help_shows_its_defaults() -> None:
     text = _help("evaluate")
     assert "--episodes EPISODES held-out episodes per policy (default: 100)" in text
     assert "(default: reports/eval)" in text
-    assert f"(default: {' '.join(DEFAULT_POLICIES)})" in text
+    assert f"(default: {' '.join(DEFAULT_POLICIES)}; on a volume id its servos" in text
     assert "a few minutes" in text and "first run" in text
 
 

@@ -178,9 +178,17 @@ def _zip_without_data(path):
         (["--policies", "servo", "dqn"], "unknown policy 'dqn'"),
         (["--env", "CTROCT-Foo-v0"], "unknown env 'CTROCT-Foo-v0'"),
         (["--policies", "runs/none/model.zip"], "model file runs/none/model.zip not found"),
-        (["--policies", "pixel", "--env", "CTROCT-Coords-v1"], "trained on observations Box"),
-        (["--policies", "sac", "--env", "CTROCT-Image-v1"], "but CTROCT-Image-v1 gives"),
-        (["--policies", "servo", "--env", "CTROCT-Image-v1"], "needs CTROCT-Coords-v1"),
+        (["--policies", "sac", "--env", "CTROCT-Image-v1"],
+         "not CTROCT-Image-v1: give --policies that observe CTROCT-Image-v1"),
+        (["--policies", "servo", "--env", "CTROCT-Image-v1"],
+         "policy 'servo' observes CTROCT-Coords-v1, not CTROCT-Image-v1"),
+        (["--env", "CTROCT3D-Coords-v1", "--policies", "servo"],
+         "policy 'servo' observes CTROCT-Coords-v1, a plane id, and CTROCT3D-Coords-v1 is a "
+         "volume id: give policies of a volume id (on CTROCT3D-Coords-v1: servo3d"),
+        (["--env", "CTROCT-Coords-v1", "--policies", "sac3d"], "a volume id, and"),
+        (["--env", "CTROCT3D-Goal-v1"],
+         "policy 'servo3d' observes CTROCT3D-Coords-v1, not CTROCT3D-Goal-v1"),
+        (["--env", "CTROCT3D-Coords-v1", "--publish", "P"], "takes the default protocol only"),
         (["--episodes", "0"], "--episodes must be at least 1"),
         (["--tolerance-um", "-5"], "tolerance_um"),
         (["--policies", "BAD"], "not a stable-baselines3 model file"),
@@ -188,6 +196,7 @@ def _zip_without_data(path):
     ],
 )
 def test_bad_evaluation_input_gives_one_clear_line(argv, message, capsys, tmp_path):
+    argv = [str(tmp_path / "pub") if a == "P" else a for a in argv]
     argv = [
         _bad_zip(tmp_path / "bad.zip")
         if a == "BAD"
@@ -201,6 +210,56 @@ def test_bad_evaluation_input_gives_one_clear_line(argv, message, capsys, tmp_pa
     err = [line for line in err if line != evaluation.COMPILE_NOTICE]  # a cold cache says so
     assert len(err) == 1 and err[0].startswith("ctr-oct evaluate: error: ")
     assert message in err[0]
+
+
+def test_a_model_is_refused_on_observations_it_was_not_trained_on():
+    with pytest.raises(ValueError, match=r"trained on observations Box.* but CTROCT-Coords-v1"):
+        build_policy(resolve_policy("pixel"), gym.make("CTROCT-Coords-v1"))
+
+
+@pytest.mark.parametrize(("name", "env_id"), [("servo", "CTROCT-Coords-v1"),
+                                              ("servo3d", "CTROCT3D-Coords-v1")])  # fmt: skip
+def test_one_protocol_for_plane_and_volume_with_the_bench_time_of_each_episode(
+    name, env_id, tmp_path
+):
+    """The records are the env's own episodes, their bench time included, in both families."""
+    from ctr_oct_env.baselines.servos import make_servo
+
+    _, result = ev.evaluate([name], env_id=env_id, episodes=2, out=tmp_path, plots=False,
+                            progress=False, conditions=("nominal",))  # fmt: skip
+    first = result["results"]["nominal"][name][0].record
+    env = gym.make(env_id)
+    servo = make_servo(name, env)
+    obs, info = env.reset(seed=HELD_OUT_SEED)
+    steps, done, bench_s = 0, False, info["bench_s"]  # -v1 charges the start's acquisitions
+    while not done:
+        action, _ = servo.predict(obs, episode_start=np.array([steps == 0]))
+        obs, _, terminated, truncated, info = env.step(action)
+        steps, done, bench_s = steps + 1, terminated or truncated, bench_s + info["bench_s"]
+    assert (first.seed, first.steps, first.success) == (HELD_OUT_SEED, steps, info["is_success"])
+    assert first.bench_s == info["episode_bench_s"] == pytest.approx(bench_s, rel=1e-12)
+    assert first.bench_s > 0
+    agg = result["summary"]["nominal"][name]
+    assert agg["env_id"] == env_id and agg["bench_s_to_success_median"].n == 2
+    row = ev.table(result["summary"]["nominal"]).splitlines()[2]
+    assert row.startswith(f"| {name} |") and row.count("|") == len(ev.HEADER) + 1
+
+
+def test_the_volume_runs_every_option_of_the_command_line(capsys, tmp_path):
+    """--nominal-only, --task, --split, comma lists and the per-policy ids on a volume."""
+    argv = ["evaluate", "--env", "CTROCT3D-Coords-v1", "--policies", "servo3d-fast,pixel3d",
+            "--episodes", "1", "--nominal-only", "--task", "x", "--split", "validation",
+            "--out", str(tmp_path), "--no-progress"]  # fmt: skip
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "validation seeds 2000000-2000000" in out and "task x" in out
+    assert "| servo3d-fast | CTROCT3D-Coords-v1 |" in out
+    assert "| pixel3d | CTROCT3D-Image-v1 |" in out
+    assert "### nominal" in out and "### randomized" not in out
+    assert cli.main(["evaluate", "--env", "CTROCT-Coords-v1", "--task", "z"]) == 2
+    assert "Input should be 'x', 'y' or 'xy' (got 'z')" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="unknown condition 'windy'"):
+        ev.env_config(None, "windy", volume=True)
 
 
 def test_bootstrap_intervals_bracket_the_estimate():

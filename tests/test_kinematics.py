@@ -14,6 +14,7 @@ from itertools import pairwise
 import numpy as np
 import pytest
 
+from ctr_oct_env.joints import paper_joint_set
 from ctr_oct_env.kinematics import (
     Backbone,
     CompliantKinematics,
@@ -26,6 +27,7 @@ from ctr_oct_env.kinematics import (
 )
 
 ROBOT = RobotConfig()
+task_q = paper_joint_set(ROBOT).q  # joints (6,) of the paper's inputs [α3 rad, ρ m]
 TASK_POINTS = [(1.0, 0.01), (2.0, 0.0), (-1.5, 0.02), (0.5, -0.015)]
 
 
@@ -107,7 +109,7 @@ def test_two_equal_tubes_rotated_by_pi_cancel(name: str) -> None:
 @pytest.mark.parametrize("name", ["rigid", "compliant"])
 def test_rotating_all_tubes_rotates_the_backbone_about_z(name: str) -> None:
     gamma = 1.1
-    q = ROBOT.q_from_task(0.8, 0.005)
+    q = task_q([0.8, 0.005])
     q_rot = q.copy()
     q_rot[0::2] += gamma
     bb = make_kinematics(name, ROBOT).solve(q)
@@ -123,7 +125,7 @@ def test_home_angles_turn_the_tubes_as_their_joints_would(name: str) -> None:
     """A tube mounted at α_home in its collet is the tube at joint α_home + α."""
     home = (0.04, -0.03, 0.05)
     turned = ROBOT.replace(home_angle_rad=home)
-    q = ROBOT.q_from_task(0.8, 0.005)
+    q = task_q([0.8, 0.005])
     q_turned = q.copy()
     q_turned[0::2] += home
     bb = make_kinematics(name, turned).solve(q)
@@ -143,7 +145,7 @@ def test_home_angles_need_one_finite_angle_per_tube(bad: tuple[float, ...]) -> N
 def _gaps_um(model: CompliantKinematics, rigid: RigidKinematics) -> np.ndarray:
     gaps = []
     for a3, rho in TASK_POINTS:
-        q = model.robot.q_from_task(a3, rho)
+        q = task_q([a3, rho])
         model.reset()
         gaps.append(np.linalg.norm(model.tip_position(q) - rigid.tip_position(q)) * 1e6)
     return np.array(gaps)
@@ -172,7 +174,7 @@ def test_compliant_gap_shrinks_when_transmissions_vanish() -> None:
     assert np.all(none < 0.7 * full), msg
     # the rigid model does not depend on the transmissions (bases move, exposed shape does not)
     for a3, rho in TASK_POINTS:
-        q = ROBOT.q_from_task(a3, rho)
+        q = task_q([a3, rho])
         np.testing.assert_allclose(
             RigidKinematics(short).tip_position(q),
             RigidKinematics(ROBOT).tip_position(q),
@@ -183,7 +185,7 @@ def test_compliant_gap_shrinks_when_transmissions_vanish() -> None:
 def test_bvp_residual_below_tolerance_and_stable_branch() -> None:
     model = CompliantKinematics(ROBOT, tol_residual_per_m=1e-9)
     for a3, rho in [*TASK_POINTS, (3.0, 0.0275)]:
-        model.solve(ROBOT.q_from_task(a3, rho))
+        model.solve(task_q([a3, rho]))
         sol = model.last_solution
         assert sol is not None
         assert np.max(np.abs(sol.residual_per_m)) <= 1e-9
@@ -197,19 +199,19 @@ def test_warm_and_cold_agree_and_tip_fast_path_matches() -> None:
     for _ in range(100):
         a3 += 0.01 * rng.standard_normal()
         rho = float(np.clip(rho + 5e-5 * rng.standard_normal(), -0.015, 0.0275))
-        tip_warm = warm.tip_position(ROBOT.q_from_task(a3, rho))
+        tip_warm = warm.tip_position(task_q([a3, rho]))
     cold = CompliantKinematics(ROBOT)
-    bb = cold.solve(ROBOT.q_from_task(a3, rho))
+    bb = cold.solve(task_q([a3, rho]))
     assert cold.last_solution is not None and cold.last_solution.cold
     np.testing.assert_allclose(bb.tip_position_m, tip_warm, atol=1e-10)
-    np.testing.assert_allclose(cold.tip_position(ROBOT.q_from_task(a3, rho)), tip_warm, atol=1e-10)
-    pos, rot = cold.tip_pose(ROBOT.q_from_task(a3, rho))
+    np.testing.assert_allclose(cold.tip_position(task_q([a3, rho])), tip_warm, atol=1e-10)
+    pos, rot = cold.tip_pose(task_q([a3, rho]))
     np.testing.assert_allclose(pos, bb.tip_position_m, atol=1e-12)
     np.testing.assert_allclose(rot, bb.tip_rotation, atol=1e-12)
 
 
 def test_deterministic_after_reset() -> None:
-    qs = [ROBOT.q_from_task(0.1 * k, 1e-3 * k) for k in range(8)]
+    qs = [task_q([0.1 * k, 1e-3 * k]) for k in range(8)]
     model = CompliantKinematics(ROBOT)
     first = [model.tip_position(q) for q in qs]
     model.reset()
@@ -221,7 +223,7 @@ def test_deterministic_after_reset() -> None:
 
 @pytest.mark.parametrize("name", ["rigid", "compliant"])
 def test_backbone_is_consistent(name: str) -> None:
-    bb = make_kinematics(name, ROBOT).solve(ROBOT.q_from_task(1.3, 0.012))
+    bb = make_kinematics(name, ROBOT).solve(task_q([1.3, 0.012]))
     assert isinstance(bb, Backbone)
     n = bb.n_nodes
     assert bb.positions_m.shape == (n, 3) and bb.rotations.shape == (n, 3, 3)
@@ -242,9 +244,9 @@ def test_backbone_is_consistent(name: str) -> None:
 def test_out_of_limits_and_nan_raise_joint_limit_error(name: str) -> None:
     model = make_kinematics(name, ROBOT)
     for q in (
-        ROBOT.q_from_task(np.nan, 0.0),
-        ROBOT.q_from_task(0.0, 0.03),
-        ROBOT.q_from_task(0.0, -0.016),
+        np.array([0.0, 0.0, 0.0, 0.0, np.nan, 0.0]),  # α3 not a number
+        task_q([0.0, 0.03]),
+        task_q([0.0, -0.016]),
     ):
         with pytest.raises(JointLimitError) as info:
             model.tip_position(q)
@@ -259,16 +261,16 @@ def test_prototype_snaps_when_alpha3_turns_past_the_fold() -> None:
     last_ok = 0.0
     with pytest.raises(KinematicsError) as info:
         for a3 in np.arange(0.0, 4.0, 0.05):
-            model.tip_position(ROBOT.q_from_task(float(a3), 0.0))
+            model.tip_position(task_q([float(a3), 0.0]))
             last_ok = float(a3)
     assert info.value.reason == "snapping"
     assert 3.3 <= last_ok <= 3.45, last_ok
     # the warm start keeps the last good solution: the previous q still solves
-    model.tip_position(ROBOT.q_from_task(last_ok, 0.0))
+    model.tip_position(task_q([last_ok, 0.0]))
     # and a stiff-torsion robot does not snap on the same sweep
     stiff = CompliantKinematics(ROBOT, torsional_stiffness_scale=10.0)
     for a3 in np.arange(0.0, 4.0, 0.05):
-        stiff.tip_position(ROBOT.q_from_task(float(a3), 0.0))
+        stiff.tip_position(task_q([float(a3), 0.0]))
 
 
 def test_make_kinematics_names() -> None:

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import ctr_oct_env  # noqa: F401
+from ctr_oct_env.joints import paper_joint_set
 from ctr_oct_env.randomization import RANDOMIZED, RandomizationConfig, randomized_sim_config
 from ctr_oct_env.simulator import SimConfig, Simulator, default_probe
 
@@ -15,7 +16,7 @@ NOMINAL = SimConfig()
 
 def _observable(sim: Simulator, name: str) -> np.ndarray:
     """The simulated quantity parameter ``name`` acts on."""
-    q = sim.robot.q_from_task(0.3, 0.4e-3)  # α3 away from the others: torsion matters
+    q = paper_joint_set(sim.robot).q([0.3, 0.4e-3])  # α3 away from the others: torsion matters
     if name in ("curvature", "transmission", "stiffness"):
         return sim.kinematics.tip_position(q)
     if name == "probe":
@@ -28,7 +29,7 @@ def _observable(sim: Simulator, name: str) -> np.ndarray:
     rng = np.random.default_rng(0)
     out = []
     for d in (0.2, -0.1):
-        target = sim.robot.q_from_task(d * 0.05, d * 1e-4)
+        target = paper_joint_set(sim.robot).q([d * 0.05, d * 1e-4])
         out.append(sim.actuators.command(target, rng).q_actual)
     return np.concatenate(out)
 

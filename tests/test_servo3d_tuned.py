@@ -7,8 +7,10 @@ import gymnasium as gym
 import pytest
 
 import ctr_oct_env  # noqa: F401
-from ctr_oct_env.agents import evaluate3d as ev
+from ctr_oct_env import evaluation
+from ctr_oct_env.agents import evaluate as ev
 from ctr_oct_env.agents import sweep as sw
+from ctr_oct_env.agents.loading import resolve_policy
 from ctr_oct_env.baselines.servo3d import Servo3DConfig
 from ctr_oct_env.baselines.servos import (
     FROM_ENV,
@@ -19,25 +21,29 @@ from ctr_oct_env.baselines.servos import (
 )
 from ctr_oct_env.seeds import TUNING_SEED, VALIDATION_SEED
 
+ENV_ID = "CTROCT3D-Coords-v1"
+
 
 def test_the_tuned_3d_servo_preset_validates_and_is_a_named_3d_servo() -> None:
     tuned = servo_preset(TUNED_3D_PRESET, Servo3DConfig)
     assert tuned == SERVOS_3D["servo3d-tuned"]
     assert set(tuned) <= set(sw.SERVO3D_SPACE) and not set(tuned) & set(FROM_ENV)
     Servo3DConfig(**tuned)
-    assert "servo3d-tuned" in ev.available() and ev.env_id_of("servo3d-tuned") == ev.ENV_ID
-    env = gym.make(ev.ENV_ID)
+    assert "servo3d-tuned" in ev.default_policies(ENV_ID)
+    assert resolve_policy("servo3d-tuned").env_id == ENV_ID
+    env = gym.make(ENV_ID)
     servo = make_servo3d("servo3d-tuned", env)
     assert servo.config.gain == tuned["gain"]
     assert servo.config.tolerance_um == env.unwrapped.config.task.tolerance_um
     # the named servos keep their gains (servo3d 0.3, servo3d-fast 0.6)
-    assert ev.SERVO_3D_GAINS == {"servo3d": 0.3, "servo3d-fast": 0.6}
+    assert {n: SERVOS_3D[n]["gain"] for n in ("servo3d", "servo3d-fast")} == {
+        "servo3d": 0.3, "servo3d-fast": 0.6}  # fmt: skip
 
 
 def test_servo3d_tuned_runs_an_episode_on_validation_seeds(capsys) -> None:
     from ctr_oct_env import cli
 
-    argv = ["evaluate", "--env", ev.ENV_ID, "--policies", "servo3d-tuned", "--episodes", "1",
+    argv = ["evaluate", "--env", ENV_ID, "--policies", "servo3d-tuned", "--episodes", "1",
             "--nominal-only", "--split", "validation"]  # fmt: skip
     assert cli.main(argv) == 0
     out = capsys.readouterr().out
@@ -45,29 +51,30 @@ def test_servo3d_tuned_runs_an_episode_on_validation_seeds(capsys) -> None:
     assert "| servo3d-tuned |" in out
 
 
-def test_the_3d_evaluation_honours_the_split_and_comma_lists() -> None:
-    result = ev.evaluate3d(["servo3d,servo3d-tuned"], episodes=1, conditions=("nominal",),
-                           split="validation")  # fmt: skip
-    assert result["policies"] == ["servo3d", "servo3d-tuned"]
-    for records in result["results"]["nominal"].values():
-        assert [r["seed"] for r in records] == [VALIDATION_SEED]
+def test_the_3d_evaluation_honours_the_split_and_comma_lists(tmp_path) -> None:
+    kw = {"env_id": ENV_ID, "episodes": 1, "conditions": ("nominal",), "out": tmp_path,
+          "plots": False, "progress": False}  # fmt: skip
+    _, result = ev.evaluate(["servo3d,servo3d-tuned"], split="validation", **kw)
+    assert [p["name"] for p in result["meta"]["policies"]] == ["servo3d", "servo3d-tuned"]
+    for outcomes in result["results"]["nominal"].values():
+        assert [o.seed for o in outcomes] == [VALIDATION_SEED]
     with pytest.raises(ValueError, match="unknown seed split"):
-        ev.evaluate3d(["servo3d"], episodes=1, conditions=("nominal",), split="heldout")
+        ev.evaluate(["servo3d"], split="heldout", **kw)
 
 
 def test_a_servo3d_trial_scores_on_3d_tuning_seeds(monkeypatch) -> None:
     reports: list[dict] = []
     seen: list[int] = []
-    run = ev.run_episodes
+    run = evaluation.run_seeds
 
-    def spy(policy, env, seeds, is_servo=True):
+    def spy(env, policy, seeds, name, on_episode=None):
         seen.extend(seeds)
-        return run(policy, env, seeds, is_servo)
+        return run(env, policy, seeds, name, on_episode)
 
     monkeypatch.setattr(sw, "_report", reports.append)
-    monkeypatch.setattr(ev, "run_episodes", spy)
+    monkeypatch.setattr(evaluation, "run_seeds", spy)
     context = sw.Context(sw.SERVO3D, sw.SERVO3D_ENV, None, 2, 2, 0, "unused")
-    sw.servo3d_trial(dict(sw.SERVO3D_STARTS[0]), context)
+    sw.servo_trial(dict(sw.SERVO3D_STARTS[0]), context)
     assert seen == [TUNING_SEED, TUNING_SEED + 1]
     assert [r["episodes"] for r in reports] == [1.0, 2.0]
     last = reports[-1]

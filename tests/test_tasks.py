@@ -8,6 +8,8 @@ differ by a known amount, and check which one each output follows.
 
 from __future__ import annotations
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -15,7 +17,15 @@ import pytest
 import ctr_oct_env  # noqa: F401
 from ctr_oct_env import ENV_IDS, evaluation, stats
 from ctr_oct_env.kinematics import KinematicsError
-from ctr_oct_env.tasks import LOST, OUT_OF_FIELD, REACHED, TASKS, PositioningTask, is_failure
+from ctr_oct_env.tasks import (
+    LOST,
+    OUT_OF_FIELD,
+    REACHED,
+    TASKS,
+    NoStartFound,
+    PositioningTask,
+    is_failure,
+)
 from ctr_oct_env.tracking import TrackResult
 
 CASES = [(env_id, task) for env_id in ENV_IDS for task in TASKS]
@@ -170,3 +180,52 @@ def test_every_id_and_the_harness_agree_on_a_solver_failure(env_id, task) -> Non
     summary = evaluation.aggregate(outcomes)
     assert summary["failures"] == 1 and summary["success_rate"].value == 0.0
     assert summary["success_curve"] == [0.0] * len(stats.TOLERANCES_UM)
+
+
+# a deeper home tip than the default's (0.35 of the depth): without the clearance about a third
+# of the plane's starts and targets then lie within it of the sample (the default's never do)
+NEAR_SURFACE = {"sim": {"tip_depth_fraction": 0.5}}
+CLEARANCE_UM = 170.0
+
+
+def _clearance_um(env: gym.Env, point_px: np.ndarray) -> float:
+    """Height (µm) of a point above the episode's sample surface over ± CLEARANCE_UM."""
+    u = env.unwrapped
+    px_x, px_y = u.sim.config.imaging.pixel_size_um
+    surface = u.sim.episode.sample.surface_px
+    x, reach = round(float(point_px[0])), math.ceil(CLEARANCE_UM / px_x)
+    return float((surface[max(x - reach, 0) : x + reach + 1].min() - point_px[1]) * px_y)
+
+
+def test_a_plane_with_the_surface_clearance_starts_clear_of_the_sample() -> None:
+    """The volume's rule in the plane, on request (off by default: the plane's ids unchanged,
+    ``ctr_oct_env/fingerprints.json``): the sample is drawn first and every start and target
+    has the true tip ≥ the clearance above its surface over ± the clearance laterally."""
+    clear = {**NEAR_SURFACE, "task": {"surface_clearance_um": CLEARANCE_UM}}
+    on, off = (gym.make("CTROCT-Coords-v1", config=c) for c in (clear, NEAR_SURFACE))
+    assert on.unwrapped.task.draws_sample_first and not off.unwrapped.task.draws_sample_first
+    heights = {}
+    for name, env in (("on", on), ("off", off)):
+        heights[name] = []
+        for seed in range(20):
+            _, info = env.reset(seed=seed)
+            heights[name] += [_clearance_um(env, info[k]) for k in ("tip_px", "target_px")]
+    assert min(heights["on"]) >= CLEARANCE_UM
+    assert sum(h < CLEARANCE_UM for h in heights["off"]) >= 5  # without it the rule is broken
+    far = gym.make("CTROCT-Coords-v1", config={"task": {"surface_clearance_um": 5000.0}})
+    with pytest.raises(NoStartFound, match=r"or lower task\.surface_clearance_um"):
+        far.reset(seed=0)
+
+
+def test_the_planes_clearance_is_dumped_only_when_on() -> None:
+    """Off, a plane's dumped config is the one of before it had the field (the benchmark's run
+    fingerprints hash dumped env configs); on, it round-trips; a volume's is always dumped."""
+    from ctr_oct_env.envs import EnvConfig
+
+    assert "surface_clearance_um" not in EnvConfig().model_dump()["task"]
+    on = EnvConfig.from_any({"task": {"surface_clearance_um": CLEARANCE_UM}})
+    assert on.model_dump(mode="json")["task"]["surface_clearance_um"] == CLEARANCE_UM
+    assert EnvConfig.from_any(on.model_dump(mode="json")) == on
+    volume = EnvConfig.of_family({"task": {"surface_clearance_um": 0.0}}, volume=True)
+    assert volume.model_dump()["task"]["surface_clearance_um"] == 0.0
+    assert EnvConfig.of_family(volume.model_dump(), volume=True) == volume

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from ctr_oct_env.config import ConfigError
+from ctr_oct_env.joints import paper_joint_set
 from ctr_oct_env.kinematics import JointLimitError, KinematicsError, RobotConfig, Tube
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,15 +85,30 @@ def test_robot_validation_names_the_field() -> None:
 
 def test_task_map_round_trip_and_range() -> None:
     robot = RobotConfig()
-    q = robot.q_from_task(0.3, 0.004)
+    task = paper_joint_set(robot)
+    q = task.q([0.3, 0.004])
     np.testing.assert_array_equal(q, [0.0, 0.0, 0.0, 0.004, 0.3, 0.004])
-    np.testing.assert_array_equal(robot.task_from_q(q), [0.3, 0.004])
+    np.testing.assert_array_equal(task.u(q), [0.3, 0.004])
     lo, hi = robot.task_rho_limits_m()
     assert lo == pytest.approx(-0.015, abs=1e-12)  # tube 2's tip meets tube 1's
     assert hi == pytest.approx(0.0275, abs=1e-12)  # stage travel
-    robot.check_q(robot.q_from_task(100.0, hi))  # angles are unlimited
+    robot.check_q(task.q([100.0, hi]))  # angles are unlimited
     with pytest.raises(JointLimitError, match="tip1 ≤ tip2"):
-        robot.check_q(robot.q_from_task(0.0, lo - 1e-6))
+        robot.check_q(task.q([0.0, lo - 1e-6]))
+
+
+@pytest.mark.parametrize("preset", ["baran2017", "two_tube", "four_tube"])
+def test_the_deprecated_task_map_warns_and_is_the_joint_sets(preset: str) -> None:
+    robot = RobotConfig.from_any(preset)
+    task, q = paper_joint_set(robot), np.arange(1.0, 2 * robot.n_tubes + 1)
+    assert paper_joint_set(robot.n_tubes).inputs == task.inputs
+    with pytest.warns(DeprecationWarning, match=r"paper_joint_set\(robot\)\.q\("):
+        old = robot.q_from_task(0.3, 0.004)
+    with pytest.warns(DeprecationWarning, match=r"paper_joint_set\(robot\)\.u\(q\)"):
+        back = robot.task_from_q(q)
+    assert old.tobytes() == task.q([0.3, 0.004]).tobytes()
+    assert back.tobytes() == task.u(q).tobytes() == np.array([q[-2], q[-1]]).tobytes()
+    assert old[-3] == old[-1] == 0.004 and old[-2] == 0.3 and not old[:-3].any()
 
 
 @pytest.mark.parametrize(
@@ -123,9 +139,10 @@ def test_clip_to_limits_nearest_and_along_the_move() -> None:
     np.testing.assert_array_equal(lim, [False, False, False, False, False, True])
     assert robot.is_within_limits(q)
     # along the move from home: ρ2 = ρ3 = −30 mm stops together at −15 mm, ρ1 stays
-    target = robot.q_from_task(0.5, -0.03)
+    task = paper_joint_set(robot)
+    target = task.q([0.5, -0.03])
     q2, lim2 = robot.clip_to_limits(target, q_from=robot.q_home)
-    np.testing.assert_allclose(q2, robot.q_from_task(0.5, -0.015), atol=1e-14)
+    np.testing.assert_allclose(q2, task.q([0.5, -0.015]), atol=1e-14)
     np.testing.assert_array_equal(lim2, [False, False, False, True, False, True])
     # the unconstrained nearest point instead moves ρ1 too, and is feasible
     q3, _ = robot.clip_to_limits(target)

@@ -10,7 +10,12 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import ctr_oct_env  # noqa: F401
 from ctr_oct_env.baselines.servos import PLANE_SERVOS, make_servo
 from ctr_oct_env.baselines.table2 import PAPER_ROWS, Row, make_env, records, run_row
-from ctr_oct_env.baselines.visual_servo import DeviceConstants, ServoConfig, VisualServoPolicy
+from ctr_oct_env.baselines.visual_servo import (
+    Device,
+    DeviceConstants,
+    ServoConfig,
+    VisualServoPolicy,
+)
 from ctr_oct_env.evaluation import run_episode
 
 SEEDS = list(range(100, 120))
@@ -81,8 +86,19 @@ def test_same_behaviour_in_vector_env_and_single_env() -> None:
     assert done_at == [s.final_error_um for s in singles]
 
 
-def _device() -> DeviceConstants:
-    return DeviceConstants(500, 350, (6.0, 10.114), (0.05, 100e-6))
+def _device() -> Device:
+    return Device.plane(500, 350, (6.0, 10.114), (0.05, 100e-6))
+
+
+@pytest.mark.parametrize(("probe_action", "moves"), [(None, (0.4, 0.5)), (0.3, (0.3, 0.3))])
+def test_the_plane_probes_in_joint_units_or_in_a_fraction_of_the_action(probe_action, moves):
+    assert DeviceConstants(500, 350, (6.0, 10.114), (0.05, 100e-6)) == _device()  # one version
+    policy = VisualServoPolicy(ServoConfig(probe_action=probe_action, probe_series=1), _device())
+    obs = np.array([0.0, 0.0, 0.5, 0.5, 0, 0, 0, 0, 1.0])
+    actions = [policy.predict(obs, episode_start=np.array([i == 0]))[0] for i in range(4)]
+    a, r = moves  # 0.02 rad of 0.05 rad, 50 µm of 100 µm per unit action (the paper's moves)
+    expected = [[a, 0.0], [-a, 0.0], [0.0, r], [0.0, -r]]
+    np.testing.assert_allclose(actions, np.array(expected, np.float32))
 
 
 def test_singular_jacobian_stops_with_reason_and_no_nan() -> None:
@@ -111,7 +127,7 @@ def test_jacobian_estimate_matches_a_known_linear_plant() -> None:
         s = s + jac @ action
     np.testing.assert_allclose(policy.status(0)["jacobian"], jac, rtol=1e-6)
     assert policy.status(0)["phase"] == "done"
-    assert np.linalg.norm((s - target) * device.pixel_size_um) <= 5.0
+    assert np.linalg.norm((s - target) * device.unit_um) <= 5.0  # µm per px
 
 
 def test_adaptive_gain_follows_vpadaptivegain() -> None:

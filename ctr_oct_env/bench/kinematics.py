@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ctr_oct_env.joints import paper_joint_set
 from ctr_oct_env.kinematics import CompliantKinematics, RigidKinematics, RobotConfig
 
 NODES = (10, 25, 50, 100, 200, 400)
@@ -22,12 +23,13 @@ REFERENCE_NODES = 8000
 def _walk(robot: RobotConfig, count: int, seed: int = 0) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
     lo, hi = robot.task_rho_limits_m()
+    task = paper_joint_set(robot)
     a3, rho = 0.0, 0.0
     out = []
     for _ in range(count):
         a3 += 0.01 * rng.standard_normal()
         rho = float(np.clip(rho + 50e-6 * rng.standard_normal(), lo, hi))
-        out.append(robot.q_from_task(a3, rho))
+        out.append(task.q([a3, rho]))
     return out
 
 
@@ -92,7 +94,8 @@ def measure(quick: bool = False) -> dict[str, float]:
         return float(np.max(np.linalg.norm(np.array(tips) - ref_tips_arr, axis=1)) * 1e6)
 
     lo, hi = robot.task_rho_limits_m()
-    grid = [robot.q_from_task(a, r) for a in (-3.0, -1.5, 0.0, 1.5, 3.0) for r in (lo, 0.0, hi)]
+    task = paper_joint_set(robot)
+    grid = [task.q([a, r]) for a in (-3.0, -1.5, 0.0, 1.5, 3.0) for r in (lo, 0.0, hi)]
     ref_grid = []
     for q in grid:
         ref.reset()

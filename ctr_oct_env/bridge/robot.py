@@ -78,7 +78,7 @@ class RobotNode(SimNode):
         seed = self.config.seed + key[1]
         rng = np.random.default_rng(seed)  # what env.reset(seed=seed) seeds
         sample_rng, surface = None, None
-        if self.sim.volume is not None:  # the env draws a volume's sample first (its surface)
+        if self.task.draws_sample_first:  # as the env: the sample first (starts clear its surface)
             sample_rng = copy.deepcopy(rng)
             surface = self.sim.new_episode(rng).sample.surface_px
         q_start, target_drawn = self.task.sample(self.sim, rng, self.joints, self.half, surface)

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ctr_oct_env.joints import MAX_TUBES, JointSet, JointSetConfig, paper_inputs
+from ctr_oct_env.joints import MAX_TUBES, paper_joint_set
 
 __all__ = [
     "FORMAT_NAME",
@@ -321,9 +321,8 @@ def _tip(path: Path, header: list[str], rows: list[dict[str, str]], pitch: tuple
 
 def _task_q(u: np.ndarray, n_tubes: int) -> np.ndarray:
     """Joints (N, 2n) of the paper's task inputs u (N, 2) = (α<n>, ρ), the rest at home: the
-    task's joint set (:func:`~ctr_oct_env.joints.paper_inputs`)."""
-    joints = JointSet(JointSetConfig(inputs=paper_inputs(n_tubes)), np.zeros(2 * n_tubes))
-    return u @ joints.matrix.T
+    task's joint set (:func:`~ctr_oct_env.joints.paper_joint_set`)."""
+    return u @ paper_joint_set(n_tubes).matrix.T
 
 
 def _tube_count(header: list[str], pattern: str) -> int:

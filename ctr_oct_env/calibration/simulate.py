@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ctr_oct_env.calibration.log import CalibrationLog
+from ctr_oct_env.joints import paper_joint_set
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.oct import ProbePose
 from ctr_oct_env.simulator import SimConfig, Simulator, default_probe
@@ -118,6 +119,7 @@ def simulate_log(
     rng = np.random.default_rng(seed)
     sim = Simulator(config)
     robot = sim.robot
+    task = paper_joint_set(robot)
     lo_a, hi_a = -alpha3_range_rad, alpha3_range_rad
     lo_r, hi_r = max(-rho_range_m, robot.task_rho_limits_m()[0]), min(
         rho_range_m, robot.task_rho_limits_m()[1])  # fmt: skip
@@ -141,10 +143,10 @@ def simulate_log(
                 direction[1] = -direction[1]
                 nr = rho - step[1]
             try:
-                m = sim.move(robot.q_from_task(na, nr), rng)
+                m = sim.move(task.q([na, nr]), rng)
                 a3, rho = na, nr
             except KinematicsError:  # a command the robot cannot reach: stay (hold)
-                m = sim.move(robot.q_from_task(a3, rho), rng)
+                m = sim.move(task.q([a3, rho]), rng)
         q_cmd[i], q_act[i] = m.q_commanded, m.q
         tip[i], truth[i] = m.tracked_px, m.tip_px[:2]
         lost[i], score[i] = m.track.lost, m.track.score

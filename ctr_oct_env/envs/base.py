@@ -298,8 +298,9 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         return obs, self._info(m, errors, reason=None)
 
     def _draw_episode(self) -> tuple[Episode | None, np.ndarray, np.ndarray]:
-        """The episode's simulator (randomized if on), start joints and target. In a volume the
-        sample is drawn first, since starts and targets must clear its surface; in the plane the
+        """The episode's simulator (randomized if on), start joints and target. With the task's
+        surface clearance on (and in a volume always, :attr:`PositioningTask.draws_sample_first`)
+        the sample is drawn first, since starts and targets must clear its surface; otherwise the
         simulator draws it after the start (None here)."""
         cfg = self.config
 
@@ -308,7 +309,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
                 self.sim = Simulator(
                     randomized_sim_config(cfg.sim, cfg.randomization, self.np_random)
                 )
-            episode = self.sim.new_episode(self.np_random) if self.volume else None
+            episode = self.sim.new_episode(self.np_random) if self.task.draws_sample_first else None
             surface = None if episode is None else episode.sample.surface_px
             q_start, target = self.task.sample(self.sim, self.np_random, self.joints,
                                                self._half, surface)

@@ -134,8 +134,10 @@ class CoordsEnv(CTROCTEnv):
     Start and target are drawn from ``self.np_random`` in the task space around the home
     configuration (|Δα3| ≤ 0.35 rad, |Δρ| ≤ 1.2 mm) with the tip in the field and the imaged
     slab; the target is the image of such a reachable configuration, ≥ 150 µm from the start,
-    moved along X only (``task="x"``), Y only (``"y"``) or both (``"xy"``). The tracker's
-    template is taken at the start, as the operator does.
+    moved along X only (``task="x"``), Y only (``"y"``) or both (``"xy"``). With
+    ``task.surface_clearance_um`` set (0, off, by default; the volume's 170 µm) both keep the
+    fiber that far above the episode's sample, as in a volume. The tracker's template is taken
+    at the start, as the operator does.
 
     ## Episode End
     Terminated when the tracked error is within ξ (``reason="reached"``: what a bench controller

@@ -137,11 +137,20 @@ class Goal3DEnv(CTROCT3DEnv):
         return gym.spaces.Dict({"observation": obs, "achieved_goal": goal, "desired_goal": goal})
 
     def _observe(self, m: Measurement, errors: Errors) -> dict[str, np.ndarray]:
-        tip = np.clip(normalized(self.task, m.tracked), -1, 1).astype(np.float32)
+        return self.observe_tracker(self.task, self.config, m.tracked, self.target,
+                                    errors.tracked_um, m.track.score, None)
+
+    @classmethod
+    def observe_tracker(cls, task: PositioningTask, config: EnvConfig, tracked_px: np.ndarray,
+                        target_px: np.ndarray, tracked_error_um: np.ndarray, score: float,
+                        image: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The goal observation from a bench tracker's outputs (the tracked tip and the target
+        [x_px, y_px, z_m], the score; see :mod:`~ctr_oct_env.envs.base`)."""
+        tip = np.clip(normalized(task, tracked_px), -1, 1).astype(np.float32)
         return {
-            "observation": np.append(tip, np.float32(np.clip(m.track.score, -1, 1))),
+            "observation": np.append(tip, np.float32(np.clip(score, -1, 1))),
             "achieved_goal": tip,
-            "desired_goal": np.clip(normalized(self.task, self.target), -1, 1).astype(np.float32),
+            "desired_goal": np.clip(normalized(task, target_px), -1, 1).astype(np.float32),
         }
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray,

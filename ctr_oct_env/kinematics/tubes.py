@@ -1,4 +1,5 @@
-"""Tubes, robot configuration, joint limits and the paper's 2-DOF task map.
+"""Tubes, robot configuration and joint limits (the paper's 2-DOF task map is the joint set's:
+:func:`ctr_oct_env.joints.paper_joint_set`).
 
 Conventions (see ``docs/ARCHITECTURE.md``): tube 1 is the outermost tube and comes first;
 q = [α1, ρ1, α2, ρ2, α3, ρ3] (rad, m); ρ_i = 0 at home; the base of tube i sits at arc length
@@ -15,8 +16,9 @@ paper's stated uncertainty, drawn by domain randomization
 from __future__ import annotations
 
 import math
+import warnings
 from functools import lru_cache
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -25,6 +27,9 @@ from ctr_oct_env.config import StrictModel
 
 from ._geometry import project_limits
 from .backbone import JointLimitError
+
+if TYPE_CHECKING:
+    from ctr_oct_env.joints import JointSet
 
 __all__ = [
     "NITI_POISSON_RATIO",
@@ -341,25 +346,28 @@ class RobotConfig(StrictModel):
 
     # ---- the paper's 2-DOF task --------------------------------------------------------------
     def q_from_task(self, alpha3_rad: float, rho_m: float) -> np.ndarray:
-        """Joints for the paper's task (α3, ρ2 = ρ3 = ρ): innermost angle and the two innermost
-        linear stages move together; every other joint stays at home. Not limit-checked."""
-        q = self.q_home
-        q[-2] = alpha3_rad
-        q[-1] = rho_m
-        if self.n_tubes >= 2:
-            q[-3] = rho_m
-        return q
+        """Joints (2n,) of the paper's task inputs (α3 rad, ρ2 = ρ3 = ρ m), the others at home.
+
+        Deprecated, removed in the next version: use
+        ``ctr_oct_env.joints.paper_joint_set(robot).q([alpha3_rad, rho_m])``.
+        """
+        return _paper_joint_set(self, "q_from_task", "q([alpha3_rad, rho_m])").q(
+            [alpha3_rad, rho_m])  # fmt: skip
 
     def task_from_q(self, q: np.ndarray) -> np.ndarray:
-        """(α3, ρ) of a q (2,); ρ is the innermost linear joint."""
-        arr = np.asarray(q, dtype=float)
-        return np.array([arr[-2], arr[-1]])
+        """(α3 rad, ρ m) of joints q (2n,); ρ is the innermost linear joint.
+
+        Deprecated, removed in the next version: use
+        ``ctr_oct_env.joints.paper_joint_set(robot).u(q)``.
+        """
+        return _paper_joint_set(self, "task_from_q", "u(q)").u(q)
 
     def task_rho_limits_m(self) -> tuple[float, float]:
         """Range of ρ (m) allowed by the joint limits for the 2-DOF task (other joints home)."""
         lo, hi = self.rho_limits_m
         a, b, _ = self.limit_constraints
-        direction = self.q_from_task(0.0, 1.0)[1::2]
+        direction = np.zeros(self.n_tubes)
+        direction[-2:] = 1.0  # ρ moves the two innermost stages together (one tube: its own)
         rate = a @ direction
         for r_k, b_k in zip(rate, b, strict=True):
             if r_k > 0.0:
@@ -367,6 +375,18 @@ class RobotConfig(StrictModel):
             elif r_k < 0.0:
                 lo = max(lo, b_k / r_k)
         return lo, hi
+
+
+def _paper_joint_set(robot: RobotConfig, old: str, new: str) -> JointSet:
+    """The paper's joint set, after a DeprecationWarning that ``RobotConfig.<old>`` is
+    ``paper_joint_set(robot).<new>``."""
+    # imported here: the joint sets sit above the kinematics, which import them only for this
+    from ctr_oct_env.joints import paper_joint_set
+
+    warnings.warn(f"RobotConfig.{old} is deprecated and goes in the next version: use "
+                  f"ctr_oct_env.joints.paper_joint_set(robot).{new}", DeprecationWarning,
+                  stacklevel=3)  # fmt: skip
+    return paper_joint_set(robot)
 
 
 @lru_cache(maxsize=256)
