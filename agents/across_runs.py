@@ -40,6 +40,7 @@ SCORES = (  # key, label, unit, higher is better, scale
     ("success_rate", "success", " %", True, 100.0),
     ("final_error_median_um", "final error", " µm", False, 1.0),
     ("iterations_to_success_median", "iterations to success", "", False, 1.0),
+    ("bench_s_to_success_median", "bench time to success", " s", False, 1.0),
 )
 
 
@@ -74,11 +75,29 @@ def _matrix(records: Sequence[dict[str, Any]], cond: str, key: str, tasks: Seque
     out = np.full((len(seeds), len(tasks)), np.nan)
     for i, seed in enumerate(seeds):
         for j, task in enumerate(tasks):
-            value = by_task[task][seed]["results"][cond][key]
+            record = by_task[task][seed]
+            if key == BENCH_KEY:
+                value = bench_to_success_s(record["episodes"][cond])
+            else:
+                value = record["results"][cond][key]
             if key == "iterations_to_success_median" and not np.isfinite(value):
                 value = NO_SUCCESS_ITERATIONS
             out[i, j] = value
     return out
+
+
+BENCH_KEY = "bench_s_to_success_median"
+
+
+def bench_to_success_s(episodes: Sequence[dict[str, Any]]) -> float:
+    """A run's median bench time to success (s) from its episode rows (every run's rows carry
+    each episode's ``bench_s``); a run without a success: the median over all its episodes,
+    the time it spent without reaching (so that it ranks behind any run that succeeds
+    faster)."""
+    timed = [e for e in episodes if e.get("bench_s") is not None]
+    times = [float(e["bench_s"]) for e in timed if e.get("success")]
+    times = times or [float(e["bench_s"]) for e in timed]
+    return float(np.median(times)) if times else float("nan")
 
 
 def _errors(records: Sequence[dict[str, Any]], cond: str, tasks: Sequence[str]) -> np.ndarray:
@@ -157,6 +176,11 @@ def aggregate(records: Sequence[dict], servos: Sequence[dict], spec: Any) -> dic
     return out
 
 
+WHAT = {"success_rate": "higher success", "final_error_median_um": "lower final error",
+        "iterations_to_success_median": "fewer iterations",
+        "bench_s_to_success_median": "less bench time"}  # fmt: skip
+
+
 def _fmt(point: float, ci: np.ndarray, scale: float, digits: int) -> str:
     return f"{scale * point:.{digits}f} [{scale * ci[0]:.{digits}f}, {scale * ci[1]:.{digits}f}]"
 
@@ -164,6 +188,7 @@ def _fmt(point: float, ci: np.ndarray, scale: float, digits: int) -> str:
 HEADER = (
     "policy", "runs", "success % IQM", "success % median", "final error µm IQM",
     "final error µm median", "iterations to success IQM", "iterations median",
+    "bench s to success IQM", "bench s median",
 )  # fmt: skip
 
 
@@ -175,7 +200,7 @@ def table(agg: dict[str, Any], cond: str) -> str:
         row = [policy, str(c["runs"][policy])]
         for key, _, _, _, scale in SCORES:
             pt, ci = c["points"][key][policy], c["intervals"][key][policy]
-            digits = 0 if key == "success_rate" else 1
+            digits = {"success_rate": 0, BENCH_KEY: 2}.get(key, 1)
             row += [_fmt(pt[0], ci[:, 0], scale, digits), _fmt(pt[1], ci[:, 1], scale, digits)]
         rows.append(row)
     return markdown_table(HEADER, rows)
@@ -183,8 +208,7 @@ def table(agg: dict[str, Any], cond: str) -> str:
 
 def improvement_table(agg: dict[str, Any]) -> str:
     """P(agent > servo) per condition and score, with 95 % bootstrap intervals."""
-    header = ["condition", "agent vs servo", *(f"P({w})" for w in
-              ("higher success", "lower final error", "fewer iterations"))]  # fmt: skip
+    header = ["condition", "agent vs servo", *(f"P({WHAT[k]})" for k, *_ in SCORES)]
     rows = []
     for cond, c in agg["conditions"].items():
         pairs = next(iter(c["improvement"].values()), {}).get("point", {})
@@ -201,8 +225,6 @@ def improvement_table(agg: dict[str, Any]) -> str:
     return markdown_table(header, rows) if rows else "No agent was compared with a servo.\n"
 
 
-WHAT = {"success_rate": "higher success", "final_error_median_um": "lower final error",
-        "iterations_to_success_median": "fewer iterations"}  # fmt: skip
 
 
 def findings(agg: dict[str, Any]) -> str:
@@ -234,7 +256,8 @@ def run_rows(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         row = {k: r[k] for k in ("id", "agent", "task", "seed", "timesteps", "train_s", "eval_s")}
         for cond, res in r["results"].items():
             for key, *_ in SCORES:
-                row[f"{cond}_{key}"] = res[key]
+                row[f"{cond}_{key}"] = (bench_to_success_s(r["episodes"][cond])
+                                        if key == BENCH_KEY else res[key])  # fmt: skip
         rows.append(row)
     return rows
 
@@ -246,15 +269,16 @@ def runs_table(records: Sequence[dict[str, Any]]) -> str:
         return "No run finished.\n"
     conds = [k.removesuffix("_success_rate") for k in rows[0] if k.endswith("_success_rate")]
     header = ["run", "timesteps", "train s", "eval s"]
-    header += [f"{c}: success %, error µm, iterations" for c in conds]
+    header += [f"{c}: success %, error µm, iterations, bench s" for c in conds]
     body = []
     for r in rows:
         cells = [r["id"], f"{r['timesteps']:,}", f"{r['train_s']:.0f}", f"{r['eval_s']:.0f}"]
         for c in conds:
             it = r[f"{c}_iterations_to_success_median"]
+            bench = r[f"{c}_{BENCH_KEY}"]
             cells.append(
                 f"{100 * r[f'{c}_success_rate']:.0f}, {r[f'{c}_final_error_median_um']:.1f}, "
-                + (f"{it:.0f}" if np.isfinite(it) else "–")
+                + (f"{it:.0f}, {bench:.2f}" if np.isfinite(it) else "–, –")
             )
         body.append(cells)
     return markdown_table(header, body)
@@ -345,7 +369,9 @@ def protocol(outcome: Any) -> str:
         f"{outcome.cpus_per_run} CPUs per run.\n\n"
         "IQM: interquartile mean over runs; brackets: 95 % stratified-bootstrap intervals over "
         f"runs (rliable, {REPS} resamples). Per run: success = % of its held-out episodes, final "
-        "error = its median true final error, iterations = its median iterations to success. "
+        "error = its median true final error, iterations = its median iterations to success, "
+        "bench time = its median time on the instrument (stage motion, image acquisitions) to "
+        "success. "
         "A servo is one deterministic run.\n"
     )
     return text

@@ -329,11 +329,12 @@ def build_policy(spec: PolicySpec, env: gym.Env) -> Any:
     return AgentPolicy(model, normalizer)
 
 
-def load_policy(name: str) -> tuple[Any, gym.Env]:
-    """(the policy ``name`` as :func:`build_policy` makes it, the default env of the id it
-    observes at the latest version, plane or volume): a teacher, a model to look at."""
+def load_policy(name: str, config: Any = None) -> tuple[Any, gym.Env]:
+    """(the policy ``name`` as :func:`build_policy` makes it, an env of the id it observes at
+    the latest version, plane or volume, on ``config``: None its family's default): a teacher,
+    a bench's policy, a model to look at."""
     from ctr_oct_env.registration import latest
 
     spec = resolve_policy(name)
-    env = gym.make(latest(spec.env_id))
+    env = gym.make(latest(spec.env_id), config=config)
     return build_policy(spec, env), env

@@ -26,6 +26,7 @@ from ctr_oct_env.bridge.faults import FaultyLink
 from ctr_oct_env.bridge.frames import FrameAssembler
 from ctr_oct_env.bridge.transport import Endpoint, bench_time_us, parse_udp_url
 from ctr_oct_env.envs import EnvConfig
+from ctr_oct_env.envs.image3d import CScan
 from ctr_oct_env.joints import paper_joint_set
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,6 +46,7 @@ BODIES = [
     P.Tip(42, 987654321, 301.25, 99.5, 0.93, lost=True),
     P.Tip(43, 987694321, 302.5, 98.25, 0.91, z_m=-4.5e-5),
     P.Frame(7, 5, 500, 350, 100, np.arange(3 * 500, dtype=np.uint8).reshape(3, 500)),
+    P.Scan(8, 6, 190, 140, 303, 205, (-2.5e-5, 0.0, 2.5e-5)),
     P.Command(9, q6(0, 0, 0, -2e-4, -0.1, -2e-4), hold=True),
     P.Ack(9, P.AckStatus.REPEATED, (False, True, False, True, False, True), 55,
           q6(0, 0, 0, 1, 2, 1), q6(0, 0, 0, 1.5, 2.5, 1.5)),
@@ -100,6 +102,10 @@ def _tip_bytes() -> bytes:
                            + b"\0" * 4), "value"),
         (lambda d: P.encode(P.Frame(1, 2, 500, 350, 300, np.zeros((60, 500), np.uint8)),
                             1, 1, 0, 9), "value"),  # rows past the image
+        (lambda d: P.encode(P.Scan(1, 2, 5, 5, 5, 9, (0.0,)), 1, 1, 0, 9), "value"),  # no width
+        (lambda d: _resign(P.encode(P.Scan(1, 2, 0, 0, 5, 9, (0.0, 1e-5)), 1, 1, 0, 9)[:-12]
+                           + bytes(4)), "length"),  # two offsets announced, one sent
+        (lambda d: P.encode(P.Scan(1, 2, 0, 0, 5, 9, (np.nan,)), 1, 1, 0, 9), "value"),
     ],
 )
 def test_malformed_foreign_and_other_versions_are_rejected_by_kind(
@@ -241,6 +247,26 @@ def test_frames_are_gathered_by_number_and_geometry() -> None:
     assert not fa.add(P.Frame(3, 0, 3, 4, 0, rows[:2]), newest=5)  # too old
     assert fa.add(P.Frame(5, 0, 3, 4, 0, rows[:2]), newest=5)
     assert np.array_equal(fa.complete(5), rows)
+    assert not fa.add_scan(P.Scan(5, 0, 0, 0, 3, 2, (0.0, 1e-5)), newest=5)  # a plane has none
+
+
+def test_a_volumes_c_scan_is_gathered_from_its_scan_and_rows_in_any_order() -> None:
+    fa = FrameAssembler(None, kept=2)
+    stack = np.arange(2 * 3 * 4, dtype=np.uint8).reshape(2, 3, 4)  # 2 slices of 3 × 4 px
+    rows = stack.reshape(6, 4)
+    scan = P.Scan(5, 0, 10, 20, 14, 23, (-1e-5, 1e-5))
+    assert fa.add(P.Frame(5, 0, 4, 6, 3, rows[3:]), newest=5)  # rows before the SCAN
+    assert fa.add(P.Frame(5, 0, 4, 6, 0, rows[:3]), newest=5)
+    assert fa.complete(5) is None  # the geometry is not known yet
+    assert fa.add_scan(scan, newest=5)
+    got = fa.complete(5)
+    assert np.array_equal(got.stack, stack) and got.roi == (10, 20, 14, 23)
+    assert np.array_equal(got.offsets_m, [-1e-5, 1e-5])
+    assert fa.add_scan(P.Scan(6, 0, 10, 20, 14, 23, (0.0,)), newest=6)  # SCAN first
+    assert not fa.add(P.Frame(6, 0, 4, 6, 0, rows), newest=6)  # rows of another geometry
+    assert fa.add(P.Frame(6, 0, 4, 3, 0, rows[:3]), newest=6)
+    assert np.array_equal(fa.complete(6).stack, stack[:1])
+    assert not fa.add_scan(P.Scan(3, 0, 10, 20, 14, 23, (0.0,)), newest=6)  # too old
 
 
 # -- the controller against a scripted bench --
@@ -544,7 +570,7 @@ def test_the_action_scaling_is_the_envs() -> None:
 
 
 BENCH_IDS = ["CTROCT-Coords-v1", "CTROCT-Goal-v1", "CTROCT-Image-v1", "CTROCT3D-Coords-v1",
-             "CTROCT3D-Goal-v1"]
+             "CTROCT3D-Goal-v1", "CTROCT3D-Image-v1"]
 
 
 @pytest.mark.parametrize("env_id", BENCH_IDS)
@@ -558,8 +584,9 @@ def test_the_bridges_observation_is_the_envs_of_the_same_tracker_outputs(env_id:
         m = env._last.measurement
         tracked = m.tracked if env.volume else m.tracked_px  # a volume's has its z
         err = env.task.error_um(tracked, env.target)
+        image = CScan(m.stack, m.roi, m.offsets_m) if env.volume else m.image  # what comes
         again = env_class(env_id).observe_tracker(env.task, env.config, tracked, env.target,
-                                                  err, m.track.score, m.image)
+                                                  err, m.track.score, image)
         for a, b in zip(leaves(obs), leaves(again), strict=True):
             assert np.array_equal(a, b)
         obs, *_ = env.step(env.action_space.sample())

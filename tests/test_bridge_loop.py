@@ -325,3 +325,39 @@ def test_shipped_agents_over_the_bridge_equal_the_env(name: str, bench: SimBench
     tracked = [np.array([r.tracked_x_px, r.tracked_y_px]) for r in ep.records]
     assert (ep.reason, ep.iterations) == (ref["reason"], ref["steps"])
     assert np.array_equal(np.array(tracked), np.array(ref["tracked"]))
+
+
+class _ImageProbe:
+    """A deterministic policy of the C-scan observation (its channels' mean grey levels): any
+    difference between two observations shows in its actions."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        means = np.asarray(obs, dtype=np.float64).reshape(obs.shape[0], -1).mean(axis=1)
+        return np.tanh((means[: self.k] - means[-self.k :]) / 8.0).astype(np.float32), None
+
+
+@pytest.mark.parametrize("name", ["probe", pytest.param("pixel3d", marks=pytest.mark.slow)])
+def test_a_c_scan_over_the_bridge_is_observed_as_in_the_env(name: str) -> None:
+    """A C-scan bench sends each C-scan (SCAN, then its slices' rows): the volume's Image
+    observation, the actions and the end over the bridge are the env's, bit for bit."""
+    from ctr_oct_env.bench.bridge import load_policy
+    from ctr_oct_env.envs.base import versioned
+
+    env_id = "CTROCT3D-Image-v1"
+    config = versioned(EnvConfig.of_family(None, volume=True), 1)
+    policy = _ImageProbe(3) if name == "probe" else load_policy(name, config)[0]
+    ref = env_episode(env_id, policy, SEED)
+    with SimBench(SimBenchConfig(env=config, frame_rate_hz=0, seed=SEED)) as b:
+        ctl = Controller(policy, env_id, config, b.robot_address, b.imaging_address,
+                         settings=PATIENT)  # fmt: skip
+        try:
+            ep = ctl.run_episode(0, ref["target"])
+        finally:
+            ctl.close()
+    tracked = [np.array([r.tracked_x_px, r.tracked_y_px, r.tracked_z_m]) for r in ep.records]
+    assert (ep.reason, ep.iterations) == (ref["reason"], ref["steps"])
+    assert np.array_equal(np.array(tracked), np.array(ref["tracked"]))
+    assert np.array_equal(np.array([r.action for r in ep.records[:-1]]), np.array(ref["actions"]))

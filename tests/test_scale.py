@@ -374,7 +374,8 @@ def test_a_finished_run_folder_with_another_config_is_refused(tmp_path) -> None:
 
 
 def _record(agent: str, seed: int, success: float, error: float, steps: float) -> dict:
-    eps = [{"final_error_um": error + i, "failure": False} for i in range(4)]
+    eps = [{"final_error_um": error + i, "failure": False, "success": True,
+            "bench_s": 0.1 * steps + 0.01 * i} for i in range(4)]  # fmt: skip
     res = {"success_rate": success, "final_error_median_um": error,
            "iterations_to_success_median": steps}  # fmt: skip
     return {"agent": agent, "task": "xy", "seed": seed, "results": {"nominal": res},
@@ -397,6 +398,9 @@ def test_rliable_aggregates_over_runs(tmp_path) -> None:
     assert c["runs"] == {"ppo": 4, "servo": 1}
     p_error = c["improvement"]["final_error_median_um"]["point"]["ppo,servo"]
     assert p_error == pytest.approx(0.75)  # 3 of 4 runs have a lower error than the servo
+    # bench time to success from the episode rows: a run's median, IQM over runs
+    assert c["points"]["bench_s_to_success_median"]["ppo"][0] == pytest.approx(1.015)
+    assert c["improvement"]["bench_s_to_success_median"]["point"]["ppo,servo"] == 1.0
     profile = c["profile"]["ppo"]
     assert profile[0] == 0.0 and profile[-1] == 0.75 and all(profile[:-1] <= profile[1:])
     text = across_runs.table(agg, "nominal") + across_runs.improvement_table(agg)

@@ -76,12 +76,12 @@ def policy_env(name: str) -> str:
 
 
 def load_policy(name: str, config: EnvConfig) -> tuple[Any, str]:
-    """(policy object, env id it reads) for a servo variant, a shipped agent or a model path."""
-    from ctr_oct_env.agents.loading import build_policy, resolve_policy
+    """(policy object, env id it reads) for a servo variant, a shipped agent or a model path
+    (:func:`ctr_oct_env.agents.loading.load_policy` on ``config``)."""
+    from ctr_oct_env.agents.loading import load_policy as load
 
-    spec = resolve_policy(name)
-    env_id = latest(spec.env_id)
-    return build_policy(spec, gym.make(env_id, config=config)), env_id
+    policy, env = load(name, config)
+    return policy, env.spec.id
 
 
 # -- one episode over the bridge, for the command line --

@@ -149,8 +149,8 @@ class _Run:
         self.target = target
         self.counts: Counter[str] = Counter()
         self.status: dict[Role, Status] = {}
-        full = ctl.env_class.needs_full_frame
-        self.frames = FrameAssembler(ctl.config.sim.imaging.shape) if full else None
+        shape = None if ctl.volume else ctl.config.sim.imaging.shape  # a volume's: per SCAN
+        self.frames = FrameAssembler(shape) if ctl.env_class.observes_image else None
         self.candidate: Measurement | None = None
         self.newest_frame = 0
         self.cmd_id = 0
@@ -182,6 +182,9 @@ class _Run:
         elif packet.type is MsgType.FRAME and self.frames is not None:
             if not self.frames.add(body, self.newest_frame):
                 self.counts["frame_rows_dropped"] += 1
+        elif packet.type is MsgType.SCAN and self.frames is not None:
+            if not self.frames.add_scan(body, self.newest_frame):
+                self.counts["scans_dropped"] += 1
         elif packet.type is MsgType.ACK:
             if body.cmd_id == self.pending:
                 self.ack = body

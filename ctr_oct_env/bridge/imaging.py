@@ -5,8 +5,10 @@ template at the start tip (as the operator does), then images and tracks: at
 ``frame_rate_hz`` (the device's 25 frames/s), or with ``frame_rate_hz = 0`` right after every
 stage move (as fast as the loop goes). Each B-scan gives one TIP datagram (frame number,
 acquisition time, tracked tip, NCC score, lost flag) and, if the START asked for images, its
-rows in FRAME datagrams. The B-scans continue the env's random stream, so with a frame after
-every move and no faults an episode equals ``env.reset(seed)`` and its steps bit for bit.
+rows in FRAME datagrams (a C-scan on a volume bench: first a SCAN with its window and slice
+offsets, then its slices' rows stacked). The B-scans continue the env's random stream, so with
+a frame after every move and no faults an episode equals ``env.reset(seed)`` and its steps bit
+for bit.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ctr_oct_env.bridge.node import Key, SimBenchConfig, SimNode
-from ctr_oct_env.bridge.protocol import Frame, MsgType, Packet, Role, State, Tip
+from ctr_oct_env.bridge.protocol import Frame, MsgType, Packet, Role, Scan, State, Tip
 from ctr_oct_env.bridge.transport import Address, bench_time_us
 from ctr_oct_env.oct import SceneState
 
@@ -120,12 +122,17 @@ class ImagingNode(SimNode):
             self._drain_side()
         self.moved = False
         self.sim.state = self.scene
+        roi, offsets = self.sim.acquisition(full_frame=self.images)  # what observe acquires
         image, track, tip = self.sim.observe(self.rng, full_frame=self.images)
         self.frame += 1
         session, episode = self.key
         body = Tip(self.frame, t_frame, track.x_px, track.y_px, track.score, bool(track.lost),
                    float(getattr(track, "z_m", 0.0)))  # a B-scan's track has no depth
         self.endpoint.send(body, self.addr, session, episode)
+        if self.images and offsets is not None:  # a C-scan: its geometry, then its slices' rows
+            scan = Scan(self.frame, t_frame, *roi, tuple(float(z) for z in offsets))
+            self.endpoint.send(scan, self.addr, session, episode)
+            image = image.reshape(-1, image.shape[-1])
         if self.images:
             self._send_image(image, t_frame)
         f = self.figures

@@ -45,6 +45,7 @@ class MsgType(IntEnum):
     FRAME = 5  # imaging → controller: rows of a B-scan (only when START asked for images)
     CMD = 6  # controller → robot: absolute joint targets
     ACK = 7  # robot → controller: the answer to CMD
+    SCAN = 8  # imaging → controller: a C-scan's window and slice offsets (its rows: FRAME)
 
 
 class Role(IntEnum):
@@ -266,6 +267,54 @@ class Frame:
 
 
 @dataclass(frozen=True)
+class Scan:
+    """The geometry of C-scan ``frame`` on a volume bench (sent before its FRAME rows when START
+    asked for images): the window (x0, y0, x1, y1) px its slices cover and each slice's offset
+    from the B-scan plane (m); the FRAME rows are the slices stacked, n × (y1 − y0) rows of
+    x1 − x0 bytes."""
+
+    TYPE: ClassVar[MsgType] = MsgType.SCAN
+    LAYOUT: ClassVar[struct.Struct] = struct.Struct("<IQHHHHH")
+    frame: int
+    t_frame_us: int
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+    offsets_m: tuple[float, ...]
+
+    @property
+    def roi(self) -> tuple[int, int, int, int]:
+        return self.x0, self.y0, self.x1, self.y1
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """The stacked slices' (rows, width) px, as the FRAME datagrams carry them."""
+        return len(self.offsets_m) * (self.y1 - self.y0), self.x1 - self.x0
+
+    def pack(self) -> tuple[int, bytes]:
+        n = len(self.offsets_m)
+        head = self.LAYOUT.pack(self.frame, self.t_frame_us, self.x0, self.y0, self.x1, self.y1,
+                                n)  # fmt: skip
+        return 0, head + struct.pack(f"<{n}d", *self.offsets_m)
+
+    @classmethod
+    def unpack(cls, flags: int, payload: bytes) -> Scan:
+        size = cls.LAYOUT.size
+        if len(payload) < size:
+            raise ProtocolError("length", f"SCAN payload of {len(payload)} bytes < {size}")
+        frame, t_frame, x0, y0, x1, y1, n = cls.LAYOUT.unpack(payload[:size])
+        if not (x1 > x0 and y1 > y0 and n >= 1):
+            raise ProtocolError("value", f"SCAN window ({x0}, {y0}, {x1}, {y1}) of {n} slices")
+        if len(payload) - size != 8 * n:
+            raise ProtocolError("length", f"SCAN carries {len(payload) - size} bytes for {n} "
+                                "offsets")  # fmt: skip
+        offsets = struct.unpack(f"<{n}d", payload[size:])
+        _finite("scan", *offsets)
+        return cls(frame, t_frame, x0, y0, x1, y1, tuple(offsets))
+
+
+@dataclass(frozen=True)
 class Command:
     """Move the stages to absolute joints ``q_target`` (rad, m); ``hold``: stay still."""
 
@@ -330,9 +379,9 @@ class Ack:
         )
 
 
-Body = Start | Stop | Status | Tip | Frame | Command | Ack
+Body = Start | Stop | Status | Tip | Frame | Scan | Command | Ack
 MESSAGES: dict[MsgType, type] = {
-    cls.TYPE: cls for cls in (Start, Stop, Status, Tip, Frame, Command, Ack)
+    cls.TYPE: cls for cls in (Start, Stop, Status, Tip, Frame, Scan, Command, Ack)
 }
 
 
@@ -381,7 +430,7 @@ def decode(data: bytes) -> Packet:
     except ValueError:
         raise ProtocolError("type", f"message type {mtype} is not defined") from None
     payload = data[HEADER.size : -CRC.size]
-    if cls is not Frame and len(payload) != cls.LAYOUT.size:
+    if cls not in (Frame, Scan) and len(payload) != cls.LAYOUT.size:
         raise ProtocolError(
             "length", f"{cls.TYPE.name} payload of {len(payload)} bytes, not {cls.LAYOUT.size}"
         )

@@ -235,6 +235,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 25}
     needs_full_frame: ClassVar[bool] = False  # the Image env observes the whole B-scan
+    observes_image: ClassVar[bool] = False  # the observation needs the image (a bench sends it)
     tolerance_task: ClassVar[bool] = False  # the id can draw and observe ξ per episode
     volume_family: ClassVar[bool] = False  # the id acquires C-scans (the CTROCT3D-* ids)
 

@@ -66,6 +66,7 @@ class ImageEnv(CTROCTEnv):
     """
 
     needs_full_frame = True
+    observes_image = True
     def _make_observation_space(self) -> gym.spaces.Box:
         s = self.config.image_size_px
         return gym.spaces.Box(0, 255, shape=(3, s, s), dtype=np.uint8)

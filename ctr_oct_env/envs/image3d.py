@@ -2,16 +2,30 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.envs.base3d import CTROCT3DEnv
+from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.envs.image import TARGET_MARK_SIGMA_PX
 from ctr_oct_env.simulator import Measurement
-from ctr_oct_env.tasks import Errors
+from ctr_oct_env.tasks import Errors, PositioningTask
 
 SCAN_MARK = 128  # peak grey level of the scan's centre mark in the maps (the target's: 255)
+
+
+@dataclass(frozen=True)
+class CScan:
+    """One C-scan as the observation reads it (a :class:`~ctr_oct_env.simulator.Measurement`
+    has the same fields): its slices ``stack`` (n, h, w) uint8 over the window ``roi``
+    (x0, y0, x1, y1) px, at ``offsets_m`` (n,) from the B-scan plane (m)."""
+
+    stack: np.ndarray
+    roi: tuple[int, int, int, int]
+    offsets_m: np.ndarray
 
 
 def _mark(u: float, v: float, s: int, peak: float = 255.0) -> np.ndarray:
@@ -57,9 +71,10 @@ def scan_views(roi: tuple[int, int, int, int], offsets_m: np.ndarray, target: np
     return np.stack([window, plane, face])
 
 
-def image3d_observation(m: Measurement, target: np.ndarray, shape: tuple[int, int],
+def image3d_observation(m: Measurement | CScan, target: np.ndarray, shape: tuple[int, int],
                         half_depth_m: float, s: int) -> np.ndarray:
-    """The ``CTROCT3D-Image-v1`` observation (n_slices + 3, s, s) uint8 of one iteration."""
+    """The ``CTROCT3D-Image-v1`` observation (n_slices + 3, s, s) uint8 of one iteration's
+    C-scan ``m`` (its stack, window and offsets)."""
     slices = [cv2.resize(np.ascontiguousarray(k), (s, s), interpolation=cv2.INTER_AREA)
               for k in m.stack]
     return np.concatenate([np.stack(slices), scan_views(m.roi, m.offsets_m, target, shape,
@@ -94,11 +109,23 @@ class Image3DEnv(CTROCT3DEnv):
     estimate as geometry, not as numbers.
     """
 
+    observes_image = True
+
     def _make_observation_space(self) -> gym.spaces.Box:
         n, s = self.sim.config.volume.n_slices, self.config.image_size_px
         return gym.spaces.Box(0, 255, shape=(n + 3, s, s), dtype=np.uint8)
 
     def _observe(self, m: Measurement, errors: Errors) -> np.ndarray:
-        return image3d_observation(m, self.target, (self.height_px, self.width_px),
-                                   self.config.task.volume_half_um * 1e-6,
-                                   self.config.image_size_px)
+        return self.observe_tracker(self.task, self.config, m.tracked, self.target,
+                                    errors.tracked_um, m.track.score, m)
+
+    @classmethod
+    def observe_tracker(cls, task: PositioningTask, config: EnvConfig, tracked_px: np.ndarray,
+                        target_px: np.ndarray, tracked_error_um: np.ndarray, score: float,
+                        image: Measurement | CScan | None = None) -> np.ndarray:
+        """The observation of a bench's C-scan ``image`` (its stack, window and offsets, see
+        :class:`CScan`; the tracker's outputs only place the maps' marks through it)."""
+        if image is None:
+            raise ValueError("the volume's Image ids observe the C-scan: give it (a CScan)")
+        return image3d_observation(image, target_px, (task.height_px, task.width_px),
+                                   config.task.volume_half_um * 1e-6, config.image_size_px)
