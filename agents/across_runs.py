@@ -89,12 +89,33 @@ def _matrix(records: Sequence[dict[str, Any]], cond: str, key: str, tasks: Seque
 BENCH_KEY = "bench_s_to_success_median"
 
 
+def _timed(episode: dict[str, Any]) -> bool:
+    """Whether an episode row carries its bench time (rows of runs made before it did not)."""
+    value = episode.get("bench_s")
+    return value is not None and bool(np.isfinite(value))
+
+
+def scores_of(records: Sequence[dict[str, Any]]) -> tuple[tuple[Any, ...], ...]:
+    """:data:`SCORES`, less bench time to success when a record's episode rows predate it (a
+    raised episode's row has none and does not count)."""
+    rows = [e for r in records for eps in r["episodes"].values() for e in eps
+            if e.get("error") is None]  # fmt: skip
+    timed = bool(rows) and all(_timed(e) for e in rows)
+    return SCORES if timed else tuple(sc for sc in SCORES if sc[0] != BENCH_KEY)
+
+
+def _used(agg: dict[str, Any]) -> tuple[tuple[Any, ...], ...]:
+    """The scores an aggregate holds, as :data:`SCORES` rows."""
+    keys = agg.get("scores") or [key for key, *_ in SCORES]
+    return tuple(sc for sc in SCORES if sc[0] in keys)
+
+
 def bench_to_success_s(episodes: Sequence[dict[str, Any]]) -> float:
     """A run's median bench time to success (s) from its episode rows (every run's rows carry
     each episode's ``bench_s``); a run without a success: the median over all its episodes,
     the time it spent without reaching (so that it ranks behind any run that succeeds
     faster)."""
-    timed = [e for e in episodes if e.get("bench_s") is not None]
+    timed = [e for e in episodes if _timed(e)]
     times = [float(e["bench_s"]) for e in timed if e.get("success")]
     times = times or [float(e["bench_s"]) for e in timed]
     return float(np.median(times)) if times else float("nan")
@@ -131,10 +152,12 @@ def aggregate(records: Sequence[dict], servos: Sequence[dict], spec: Any) -> dic
         # aggregate_median is the median over tasks of the mean over runs: one task, a mean)
         return np.array([metrics.aggregate_iqm(x), np.median(x)])
 
-    out: dict[str, Any] = {"conditions": {}, "agents": agents, "servos": list(spec.servos)}
+    used = scores_of([r for rs in policies.values() for r in rs])
+    out: dict[str, Any] = {"conditions": {}, "agents": agents, "servos": list(spec.servos),
+                           "scores": [key for key, *_ in used]}  # fmt: skip
     for cond in spec.conditions:
         scores, intervals, points = {}, {}, {}
-        for key, *_ in SCORES:
+        for key, *_ in used:
             mats = {p: _matrix(rs, cond, key, spec.tasks) for p, rs in policies.items()}
             mats = {p: m for p, m in mats.items() if m.size}
             with _seeded(SEED):
@@ -153,7 +176,7 @@ def aggregate(records: Sequence[dict], servos: Sequence[dict], spec: Any) -> dic
                 errs, profile, reps=REPS, random_state=np.random.RandomState(SEED)
             )
         improvement: dict[str, dict[str, Any]] = {}
-        for key, _, _, higher, _ in SCORES:
+        for key, _, _, higher, _ in used:
             sign = 1.0 if higher else -1.0
             pairs = {
                 f"{a},{s}": [sign * scores[key][a], sign * scores[key][s]]
@@ -195,26 +218,28 @@ HEADER = (
 def table(agg: dict[str, Any], cond: str) -> str:
     """Across-runs table of one condition: IQM and median with 95 % intervals over runs."""
     c = agg["conditions"][cond]
+    used = _used(agg)
     rows = []
     for policy in c["runs"]:
         row = [policy, str(c["runs"][policy])]
-        for key, _, _, _, scale in SCORES:
+        for key, _, _, _, scale in used:
             pt, ci = c["points"][key][policy], c["intervals"][key][policy]
             digits = {"success_rate": 0, BENCH_KEY: 2}.get(key, 1)
             row += [_fmt(pt[0], ci[:, 0], scale, digits), _fmt(pt[1], ci[:, 1], scale, digits)]
         rows.append(row)
-    return markdown_table(HEADER, rows)
+    return markdown_table(HEADER[: 2 + 2 * len(used)], rows)
 
 
 def improvement_table(agg: dict[str, Any]) -> str:
     """P(agent > servo) per condition and score, with 95 % bootstrap intervals."""
-    header = ["condition", "agent vs servo", *(f"P({WHAT[k]})" for k, *_ in SCORES)]
+    used = _used(agg)
+    header = ["condition", "agent vs servo", *(f"P({WHAT[k]})" for k, *_ in used)]
     rows = []
     for cond, c in agg["conditions"].items():
         pairs = next(iter(c["improvement"].values()), {}).get("point", {})
         for pair in pairs:
             cells = []
-            for key, *_ in SCORES:
+            for key, *_ in used:
                 imp = c["improvement"].get(key)
                 if imp is None or pair not in imp["point"]:
                     cells.append("–")
@@ -236,7 +261,7 @@ def findings(agg: dict[str, Any]) -> str:
         for pair in pairs:
             agent, servo = pair.split(",")
             parts = []
-            for key, *_ in SCORES:
+            for key, *_ in _used(agg):
                 imp = c["improvement"].get(key)
                 if imp is None or pair not in imp["point"]:
                     continue
@@ -252,10 +277,11 @@ def findings(agg: dict[str, Any]) -> str:
 def run_rows(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per run: its config, timings and held-out figures (each condition)."""
     rows = []
+    used = scores_of(records)
     for r in sorted(records, key=lambda r: (r["agent"], r["task"], r["seed"])):
         row = {k: r[k] for k in ("id", "agent", "task", "seed", "timesteps", "train_s", "eval_s")}
         for cond, res in r["results"].items():
-            for key, *_ in SCORES:
+            for key, *_ in used:
                 row[f"{cond}_{key}"] = (bench_to_success_s(r["episodes"][cond])
                                         if key == BENCH_KEY else res[key])  # fmt: skip
         rows.append(row)
@@ -268,18 +294,20 @@ def runs_table(records: Sequence[dict[str, Any]]) -> str:
     if not rows:
         return "No run finished.\n"
     conds = [k.removesuffix("_success_rate") for k in rows[0] if k.endswith("_success_rate")]
+    timed = f"{conds[0]}_{BENCH_KEY}" in rows[0]
     header = ["run", "timesteps", "train s", "eval s"]
-    header += [f"{c}: success %, error µm, iterations, bench s" for c in conds]
+    header += [f"{c}: success %, error µm, iterations" + (", bench s" if timed else "")
+               for c in conds]  # fmt: skip
     body = []
     for r in rows:
         cells = [r["id"], f"{r['timesteps']:,}", f"{r['train_s']:.0f}", f"{r['eval_s']:.0f}"]
         for c in conds:
             it = r[f"{c}_iterations_to_success_median"]
-            bench = r[f"{c}_{BENCH_KEY}"]
-            cells.append(
-                f"{100 * r[f'{c}_success_rate']:.0f}, {r[f'{c}_final_error_median_um']:.1f}, "
-                + (f"{it:.0f}, {bench:.2f}" if np.isfinite(it) else "–, –")
-            )
+            cell = f"{100 * r[f'{c}_success_rate']:.0f}, {r[f'{c}_final_error_median_um']:.1f}, "
+            cell += f"{it:.0f}" if np.isfinite(it) else "–"
+            if timed:
+                cell += f", {r[f'{c}_{BENCH_KEY}']:.2f}" if np.isfinite(it) else ", –"
+            cells.append(cell)
         body.append(cells)
     return markdown_table(header, body)
 
@@ -292,12 +320,12 @@ def plots(agg: dict[str, Any], out: Path) -> list[str]:
     import matplotlib.pyplot as plt
 
     names = []
-    conds = list(agg["conditions"])
-    fig, axes = plt.subplots(len(conds), len(SCORES), figsize=(11, 1.2 + 1.6 * len(conds)),
-                             squeeze=False)  # fmt: skip
+    conds, used = list(agg["conditions"]), _used(agg)
+    fig, axes = plt.subplots(len(conds), len(used), figsize=(11 / 3 * len(used),
+                             1.2 + 1.6 * len(conds)), squeeze=False)  # fmt: skip
     for i, cond in enumerate(conds):
         c = agg["conditions"][cond]
-        for j, (key, label, unit, _, scale) in enumerate(SCORES):
+        for j, (key, label, unit, _, scale) in enumerate(used):
             ax = axes[i, j]
             policies = list(c["points"][key])
             for k, p in enumerate(policies):

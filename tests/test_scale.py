@@ -416,3 +416,15 @@ def test_rliable_aggregates_over_runs(tmp_path) -> None:
     for key, interval in first["intervals"].items():
         np.testing.assert_array_equal(again["intervals"][key]["ppo"], interval["ppo"])
     np.testing.assert_array_equal(np.random.get_state()[1], state[1])  # noqa: NPY002
+
+
+def test_bench_time_is_scored_only_where_every_run_recorded_it() -> None:
+    timed = [_record("ppo", 0, 1.0, 10.0, 10.0)]
+    untimed = [{**timed[0], "episodes": {"nominal": [
+        {k: v for k, v in e.items() if k != "bench_s"} for e in timed[0]["episodes"]["nominal"]
+    ]}}]  # fmt: skip
+    keys = [[k for k, *_ in across_runs.scores_of(r)] for r in (timed, untimed)]
+    assert across_runs.BENCH_KEY in keys[0] and across_runs.BENCH_KEY not in keys[1]
+    assert "bench s" in across_runs.runs_table(timed)
+    assert "bench s" not in across_runs.runs_table(untimed)
+    assert across_runs.bench_to_success_s(timed[0]["episodes"]["nominal"]) == pytest.approx(1.015)
