@@ -31,6 +31,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import tempfile
 import time
 import traceback
 from collections.abc import Sequence
@@ -282,7 +283,6 @@ def _config(run: Run) -> TrainConfig:
 
 def run_one(run: Run, folder: str) -> dict[str, Any]:
     """Train and evaluate one run in ``folder`` (what a Ray task executes); returns its record."""
-    from ctr_oct_env.agents.evaluate import evaluate, summary_row
     from ctr_oct_env.agents.train import train
 
     out = Path(folder)
@@ -292,19 +292,8 @@ def run_one(run: Run, folder: str) -> dict[str, Any]:
     best = out / "best_model.zip"
     model = best if best.is_file() else out / "model.zip"
     t1 = time.perf_counter()
-    _, result = evaluate(
-        policies=[str(model)],
-        episodes=run.episodes,
-        out=out / "heldout",
-        config=resolve_config(run.eval_config),
-        task=run.task,
-        tolerance_um=run.tolerance_um,
-        conditions=run.conditions,
-        plots=False,
-        progress=False,
-    )
+    results, episodes = _evaluate_model(run, model)
     eval_s = time.perf_counter() - t1
-    name = result["specs"][0].name
     meta = json.loads((out / "meta.json").read_text())
     record = {
         "id": run.id,
@@ -317,13 +306,62 @@ def run_one(run: Run, folder: str) -> dict[str, Any]:
         "timesteps": meta["timesteps"],
         "train_s": round(train_s, 1),
         "eval_s": round(eval_s, 1),
-        "results": {c: summary_row(result["summary"][c][name]) for c in run.conditions},
-        "episodes": {
-            c: [o.row() for o in result["results"][c][name]] for c in run.conditions
-        },
+        "results": results,
+        "episodes": episodes,
     }
     (out / "run.json").write_text(json.dumps(record, indent=1, default=float))
     return record
+
+
+def _evaluate_model(run: Run, model: Path) -> tuple[dict[str, Any], dict[str, list]]:
+    """A run's held-out evaluation of its saved ``model``: (figures, episode rows) per
+    condition."""
+    from ctr_oct_env.agents.evaluate import evaluate, summary_row
+
+    _, result = evaluate(
+        policies=[str(model)],
+        episodes=run.episodes,
+        out=model.parent / "heldout",
+        config=resolve_config(run.eval_config),
+        task=run.task,
+        tolerance_um=run.tolerance_um,
+        conditions=run.conditions,
+        plots=False,
+        progress=False,
+    )
+    name = result["specs"][0].name
+    results = {c: summary_row(result["summary"][c][name]) for c in run.conditions}
+    episodes = {c: [o.row() for o in result["results"][c][name]] for c in run.conditions}
+    return results, episodes
+
+
+SAME_EPISODE = ("seed", "success", "steps", "reason", "final_error_um")  # what a re-run keeps
+
+
+def retimed(record: dict[str, Any], rows: dict[str, list], folder: Path) -> dict[str, Any]:
+    """``record`` (a finished run's or servo's, made before episode rows carried their bench
+    time) with the episode rows of a re-run of its evaluation ``rows``, after checking that the
+    re-run gave the same episodes (:data:`SAME_EPISODE`); written back to ``folder``."""
+    for cond, old in record["episodes"].items():
+        new = rows[cond]
+        same = len(old) == len(new) and all(
+            all(o.get(k) == n.get(k) for k in SAME_EPISODE) for o, n in zip(old, new, strict=True)
+        )
+        if not same:
+            raise ValueError(
+                f"{folder}: re-evaluating {record['id']} to record its bench time gave other "
+                f"{cond} episodes than its run.json: it was made on another simulator; use "
+                "another --out"
+            )
+    record = {**record, "episodes": rows}
+    (folder / "run.json").write_text(json.dumps(record, indent=1, default=float))
+    return record
+
+
+def _untimed(record: dict[str, Any]) -> bool:
+    """Whether a finished record's episode rows predate their bench time (``bench_s``)."""
+    rows = [e for eps in record["episodes"].values() for e in eps if e.get("error") is None]
+    return any(e.get("bench_s") is None for e in rows)
 
 
 def servo_fingerprint(servo: str, task: str, episodes: int, conditions: Sequence[str],
@@ -427,8 +465,19 @@ def benchmark(
                  spec.eval_config, str(out_dir / "servos" / sid)),
                 fp,
             )  # fmt: skip
-    for jid, (_, args, fp) in jobs.items():
+    for jid, (kind, args, fp) in jobs.items():
         found = _finished(Path(args[-1]), fp)
+        if found is not None and _untimed(found):  # evaluated again, not trained again
+            if progress:
+                print(f"benchmark: {jid} found finished, its evaluation re-run for its bench "
+                      "time", flush=True)  # fmt: skip
+            folder = Path(args[-1])
+            if kind == "run":
+                rows = _evaluate_model(args[0], folder / found["model"])[1]
+            else:
+                with tempfile.TemporaryDirectory() as tmp:
+                    rows = servo_one(*args[:-1], tmp)["episodes"]
+            found = retimed(found, rows, folder)
         if found is not None:
             done[jid] = found
     skipped = sorted(done)

@@ -428,3 +428,17 @@ def test_bench_time_is_scored_only_where_every_run_recorded_it() -> None:
     assert "bench s" in across_runs.runs_table(timed)
     assert "bench s" not in across_runs.runs_table(untimed)
     assert across_runs.bench_to_success_s(timed[0]["episodes"]["nominal"]) == pytest.approx(1.015)
+
+
+def test_a_run_made_before_bench_time_is_retimed_only_if_its_episodes_repeat(tmp_path) -> None:
+    old = {"id": "r", "episodes": {"nominal": [
+        {"seed": 1, "success": True, "steps": 9, "reason": "reached", "final_error_um": 4.5,
+         "error": None}]}}  # fmt: skip
+    assert benchmark._untimed(old)
+    again = {"nominal": [{**old["episodes"]["nominal"][0], "bench_s": 1.25}]}
+    record = benchmark.retimed(old, again, tmp_path)
+    assert not benchmark._untimed(record)
+    assert json.loads((tmp_path / "run.json").read_text())["episodes"] == again
+    moved = {"nominal": [{**again["nominal"][0], "final_error_um": 4.6}]}
+    with pytest.raises(ValueError, match="gave other nominal episodes"):
+        benchmark.retimed(old, moved, tmp_path)
