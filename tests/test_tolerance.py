@@ -99,8 +99,13 @@ def test_the_tolerance_bench_runs_every_policy_at_every_tolerance(tmp_path) -> N
     record = {"agent": "tolerance", "task": "xy", "status": "done", "model": "model.zip"}
     (run / "run.json").write_text(json.dumps(record))
     fig = tolerance.measure(quick=True, runs=tmp_path)
-    assert set(fig["policies"]) == {"servo", "servo-tuned", "tolerance"}
-    for by_xi in fig["policies"].values():
-        assert list(by_xi) == [f"{x:g}" for x in fig["tolerances_um"]]
-        assert all(0.0 <= r[0] <= 1.0 for runs in by_xi.values() for r in runs)
-    assert "| tolerance | 1 |" in tolerance.describe(fig)
+    assert list(fig["conditions"]) == ["nominal", "randomized"]
+    for policies in fig["conditions"].values():
+        assert set(policies) == {"servo", "servo-tuned", "tolerance"}
+        for by_xi in policies.values():
+            assert list(by_xi) == [f"{x:g}" for x in fig["tolerances_um"]]
+            assert all(0.0 <= r[0] <= 1.0 for runs in by_xi.values() for r in runs)
+    assert fig["conditions"]["nominal"] != fig["conditions"]["randomized"]
+    assert tolerance.describe(fig).count("| tolerance | 1 |") == 2
+    assert set(tolerance.publish(fig)) == {"benchmark_tolerance_curve",
+                                           "benchmark_tolerance_curve_randomized"}

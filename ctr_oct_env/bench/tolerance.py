@@ -4,8 +4,9 @@ Every finished run of the precision benchmark (``ctr-oct benchmark --spec precis
 ``reports/benchmark_precision``: PPO, the residual PPO and PPO with the Jacobian finisher
 trained at ξ = 10 µm, the tolerance-conditioned PPO trained over 5-60 µm and told ξ; five
 training seeds each, each run's best model as the benchmark evaluates it) and both servos, run
-at each ξ of :data:`TOLERANCES_UM` on the same held-out episodes (test seeds, nominal simulator,
-task xy): the env stops at that ξ and judges success by it. Per policy and ξ: success IQM over
+at each ξ of :data:`TOLERANCES_UM` on the same held-out episodes (test seeds, task xy), on the
+nominal simulator and under domain randomization (``ctr-oct evaluate``'s two conditions): the
+env stops at that ξ and judges success by it. Per policy and ξ: success IQM over
 its runs with a 95 % percentile-bootstrap interval over runs (the benchmark's estimator, with
 one task; computed here with a seeded generator, so a rerun prints the same figures), and the
 median over runs of each run's median final error. A servo is one deterministic run; an agent
@@ -43,13 +44,17 @@ def _models(folder: Path) -> dict[str, list[Path]]:
     return out
 
 
-def _episodes(spec: Any, tolerance_um: float, seeds: list[int]) -> tuple[float, float]:
-    """(success rate, median final error µm) of one policy at ξ on ``seeds``."""
-    from ctr_oct_env import evaluation
-    from ctr_oct_env.agents.loading import build_policy, observed_config
-    from ctr_oct_env.envs import EnvConfig
+CONDITIONS = ("nominal", "randomized")
 
-    base = EnvConfig()
+
+def _episodes(spec: Any, tolerance_um: float, seeds: list[int], condition: str
+              ) -> tuple[float, float]:
+    """(success rate, median final error µm) of one policy at ξ on ``seeds`` in ``condition``."""
+    from ctr_oct_env import evaluation
+    from ctr_oct_env.agents.evaluate import env_config
+    from ctr_oct_env.agents.loading import build_policy, observed_config
+
+    base = env_config(None, condition)
     config = observed_config(spec, base.replace(task=base.task.replace(task="xy",
                                                                        tolerance_um=tolerance_um)))
     policy = build_policy(spec, gym.make(ENV_ID, config=config))  # the harness's way
@@ -72,12 +77,13 @@ def measure(quick: bool = False, runs: str | Path = RUNS) -> dict[str, Any]:
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + (10 if quick else 100)))
     policies = {**{s: [resolve_policy(s)] for s in SERVOS},
                 **{a: [resolve_policy(str(p)) for p in paths] for a, paths in models.items()}}
-    rows: dict[str, dict[str, list[list[float]]]] = {}
-    for name, specs in policies.items():
-        rows[name] = {f"{xi:g}": [list(_episodes(s, xi, seeds)) for s in specs]
-                      for xi in tolerances}  # fmt: skip
+    rows: dict[str, dict[str, dict[str, list[list[float]]]]] = {}
+    for cond in CONDITIONS:
+        rows[cond] = {name: {f"{xi:g}": [list(_episodes(s, xi, seeds, cond)) for s in specs]
+                             for xi in tolerances}
+                      for name, specs in policies.items()}  # fmt: skip
     return {"episodes": len(seeds), "tolerances_um": list(tolerances), "runs": str(runs),
-            "policies": rows}  # fmt: skip
+            "conditions": rows}  # fmt: skip
 
 
 REPS, SEED = 2000, 0  # bootstrap resamples over runs and the generator's seed
@@ -96,20 +102,21 @@ def _iqm(per_run: list[list[float]]) -> list[float]:
     return [point, float(low), float(high)]
 
 
-def summarize(fig: dict[str, Any]) -> dict[str, dict[str, dict[str, Any]]]:
-    """Per policy and ξ: success % [IQM, low, high] and the median over runs of the median
-    final error (µm)."""
+def summarize(fig: dict[str, Any], condition: str = "nominal"
+              ) -> dict[str, dict[str, dict[str, Any]]]:
+    """Per policy and ξ of ``condition``: success % [IQM, low, high] and the median over runs
+    of the median final error (µm)."""
     return {name: {xi: {"success_pct": _iqm(runs),
                         "final_error_um": float(np.median([r[1] for r in runs])),
                         "runs": len(runs)}
                    for xi, runs in by_xi.items()}
-            for name, by_xi in fig["policies"].items()}  # fmt: skip
+            for name, by_xi in fig["conditions"][condition].items()}  # fmt: skip
 
 
-def _rows(fig: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
+def _rows(fig: dict[str, Any], condition: str) -> tuple[list[str], list[list[str]]]:
     header = ["policy", "runs", *(f"ξ = {xi:g} µm" for xi in fig["tolerances_um"])]
     rows = []
-    for name, by_xi in summarize(fig).items():
+    for name, by_xi in summarize(fig, condition).items():
         cells = []
         for cell in by_xi.values():
             pt, low, high = cell["success_pct"]
@@ -122,7 +129,7 @@ def _rows(fig: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
 def describe(fig: dict[str, Any]) -> str:
     from ctr_oct_env.evaluation import markdown_table
 
-    return markdown_table(*_rows(fig))
+    return "\n".join(f"{c}:\n{markdown_table(*_rows(fig, c))}" for c in fig["conditions"])
 
 
 def publish(fig: dict[str, Any]) -> dict[str, str]:
@@ -137,4 +144,9 @@ def publish(fig: dict[str, Any]) -> dict[str, str]:
             "ppo, residual and finish were trained at ξ = 10 µm and are not told another ξ "
             "(finish runs with the Jacobian finisher); tolerance was trained over 5-60 µm and "
             "is told the cell's ξ.\n\n")
-    return {"benchmark_tolerance_curve": text + markdown_table(*_rows(fig))}
+    randomized = ("The same policies, ξ and seeds under domain randomization (`ctr-oct "
+                  "evaluate`'s randomized condition: robot, stages, probe, sample and image "
+                  "drawn per episode); cells as above.\n\n")
+    return {"benchmark_tolerance_curve": text + markdown_table(*_rows(fig, "nominal")),
+            "benchmark_tolerance_curve_randomized":
+                randomized + markdown_table(*_rows(fig, "randomized"))}  # fmt: skip
