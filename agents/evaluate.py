@@ -114,12 +114,6 @@ def env_config(base: Any, condition: str, volume: bool = False) -> EnvConfig:
     return cfg.replace(randomization=rnd)
 
 
-def make_env(env_id: str, config: EnvConfig, task: str | None) -> gym.Env:
-    if env_id not in (*PLANE_IDS, *VOLUME_IDS):
-        raise ValueError(f"unknown env {env_id!r}; choose from {[*PLANE_IDS, *VOLUME_IDS]}")
-    return gym.make(env_id, config=config, task=task)
-
-
 HEADER = (
     "policy", "env", "success %", "final error median µm", "final error IQM µm",
     "iterations to success median", "IQM", "bench s to success median", "straightness", "lost",
@@ -210,7 +204,7 @@ def evaluate(
         for spec in specs:
             rid = ids[spec.name]
             cfg = env_config(bases[spec.name], cond, rid in VOLUME_IDS)
-            env = make_env(rid, observed_config(spec, cfg), task)
+            env = gym.make(rid, config=observed_config(spec, cfg), task=task)
             cells[(cond, spec.name)] = (env, build_policy(spec, env))
     batched = {  # the episodes run side by side on native vector envs, the numbers unchanged
         key: evaluation.batched_env(env.spec.id, len(seed_list), config=env.unwrapped.config)

@@ -302,7 +302,7 @@ class Simulator:
         if self.episode is None or self.state is None:
             raise RuntimeError("Simulator.observe() called before reset_imaging()")
         image, roi, offsets = self.acquire(rng, full_frame)
-        return image, *self._track(image, roi, offsets)
+        return image, *self.track(image, roi, offsets)
 
     def acquisition(self, full_frame: bool = False
                     ) -> tuple[tuple[int, int, int, int], np.ndarray | None]:
@@ -329,15 +329,15 @@ class Simulator:
                     offsets_m: np.ndarray | None = None) -> Measurement:
         """An iteration's record: the stages' result, then ``image`` tracked (a B-scan region
         over ``roi``, or a volume's stack over ``roi`` at ``offsets_m``)."""
-        track, tip = self._track(image, roi, offsets_m)
+        track, tip = self.track(image, roi, offsets_m)
         if offsets_m is None:
             return Measurement(q, q_cmd, limited, tip, track, image, motion_s, self.frame_s)
         imaging_s = self.volume.acquisition_s(roi[2] - roi[0])
         return Measurement(q, q_cmd, limited, tip, track, image, motion_s, imaging_s,
                            tuple(int(v) for v in roi), np.asarray(offsets_m, dtype=np.float64))
 
-    def _track(self, image: np.ndarray, roi: tuple[int, int, int, int],
-               offsets_m: np.ndarray | None) -> tuple[Any, np.ndarray]:
+    def track(self, image: np.ndarray, roi: tuple[int, int, int, int],
+              offsets_m: np.ndarray | None) -> tuple[Any, np.ndarray]:
         """The track of ``image`` (a plane's region, or a stack at ``offsets_m``) and the true
         tip [x_px, y_px, out_of_plane_m]."""
         if offsets_m is None:

@@ -122,8 +122,8 @@ class ImagingNode(SimNode):
             self._drain_side()
         self.moved = False
         self.sim.state = self.scene
-        roi, offsets = self.sim.acquisition(full_frame=self.images)  # what observe acquires
-        image, track, tip = self.sim.observe(self.rng, full_frame=self.images)
+        image, roi, offsets = self.sim.acquire(self.rng, full_frame=self.images)
+        track, tip = self.sim.track(image, roi, offsets)
         self.frame += 1
         session, episode = self.key
         body = Tip(self.frame, t_frame, track.x_px, track.y_px, track.score, bool(track.lost),
