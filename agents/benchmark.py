@@ -295,7 +295,7 @@ def run_one(run: Run, folder: str) -> dict[str, Any]:
     results, episodes = _evaluate_model(run, model)
     eval_s = time.perf_counter() - t1
     meta = json.loads((out / "meta.json").read_text())
-    record = {
+    record = {**_finisher_version(run),
         "id": run.id,
         "agent": run.agent,
         "task": run.task,
@@ -354,6 +354,32 @@ def retimed(record: dict[str, Any], rows: dict[str, list], folder: Path) -> dict
                 "another --out"
             )
     record = {**record, "episodes": rows}
+    (folder / "run.json").write_text(json.dumps(record, indent=1, default=float))
+    return record
+
+
+def _finisher_version(run: Run) -> dict[str, int]:
+    """What a run evaluated with the Jacobian finisher records of it: the finisher's version."""
+    from ctr_oct_env.agents.finish import VERSION
+
+    return {} if run.config.get("finish") is None else {"finisher": VERSION}
+
+
+def _stale_finisher(run: Run, record: dict[str, Any]) -> bool:
+    """Whether a finished run was evaluated by an older finisher (records before version 2 do
+    not say: version 1)."""
+    mine = _finisher_version(run)
+    return bool(mine) and record.get("finisher", 1) != mine["finisher"]
+
+
+def reevaluated(run: Run, record: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """``record`` (a finished run's, evaluated by an older finisher) with its saved model
+    evaluated again by the current one (its training is the same: the finisher does not train);
+    written back to ``folder``."""
+    t0 = time.perf_counter()
+    results, episodes = _evaluate_model(run, folder / record["model"])
+    record = {**record, **_finisher_version(run), "results": results, "episodes": episodes,
+              "eval_s": round(time.perf_counter() - t0, 1)}  # fmt: skip
     (folder / "run.json").write_text(json.dumps(record, indent=1, default=float))
     return record
 
@@ -467,7 +493,12 @@ def benchmark(
             )  # fmt: skip
     for jid, (kind, args, fp) in jobs.items():
         found = _finished(Path(args[-1]), fp)
-        if found is not None and _untimed(found):  # evaluated again, not trained again
+        if found is not None and kind == "run" and _stale_finisher(args[0], found):
+            if progress:
+                print(f"benchmark: {jid} found finished, evaluated again by the finisher's "
+                      "version (its model unchanged)", flush=True)  # fmt: skip
+            found = reevaluated(args[0], found, Path(args[-1]))
+        elif found is not None and _untimed(found):  # evaluated again, not trained again
             if progress:
                 print(f"benchmark: {jid} found finished, its evaluation re-run for its bench "
                       "time", flush=True)  # fmt: skip

@@ -181,6 +181,11 @@ def evaluate(
     listed = default_policies(env_id) if policies is None else policies
     names = list(dict.fromkeys(n for p in listed for n in p.split(",") if n))
     specs = [resolve_policy(p) for p in names]
+    labels = [s.name for s in specs]
+    twins = sorted({n for n in labels if labels.count(n) > 1})
+    if twins:  # their rows would overwrite each other's
+        raise ValueError(f"policies {list(names)} share the name(s) {twins}: give each a "
+                         "distinct file or folder name")  # fmt: skip
     ids = {s.name: run_id(s, env_id) for s in specs}  # a clear error before any episode
 
     def base(spec: PolicySpec) -> EnvConfig:

@@ -11,12 +11,22 @@ error it caused, Δe (µm, from two observations), and, once the tracked error i
 
 with the agent's action instead while fewer than two moves are known or cond(Ĵ) exceeds
 ``max_condition`` (the moves do not span both inputs). Ĵ (µm per unit action) is refitted after
-every move, its own steps included (a Broyden-like update in least squares). It reads the
-Coords observation only (the tracked error, entries 4-5, in µm by the device's constants): no
-simulator truth. The settings (``finish`` of a training config's ``ctr_oct`` block, defaults
-:data:`FINISH_DEFAULTS`) were chosen on tuning seeds; the agent trains as it would without it
-(its checkpoint is selected without it too), and the evaluation harness runs the saved model with
-the finisher when its ``meta.json`` carries the block.
+every move, its own steps included (a Broyden-like update in least squares).
+
+It never lands from afar. The episode ends at the first tracked error within ξ, and the
+tracker's bias (a few µm, varying with the pose) then decides whether the true error is within
+too: a move that lands just inside ξ from far away fails often, one that lands deep inside from
+close by does not. So a move that Ĵ predicts to end within :data:`STANDOFF` · ξ of the target,
+the agent's or its own, from farther than :data:`REACH` · ξ, is aimed instead at the point
+:data:`STANDOFF` · ξ short of the target along the error (``e`` above replaced by
+``e − STANDOFF · ξ · e/‖e‖``); from within :data:`REACH` · ξ it aims at the target. ξ is the
+task's (``env.unwrapped.task.tolerance_um``, or the observed one of a tolerance-conditioned
+observation, entry 9). It reads the Coords observation only (the tracked error, entries 4-5, in
+µm by the device's constants): no simulator truth. The settings (``finish`` of a training
+config's ``ctr_oct`` block, defaults :data:`FINISH_DEFAULTS`) were chosen on tuning seeds; the
+agent trains as it would without it (its checkpoint is selected without it too), and the
+evaluation harness runs the saved model with the finisher when its ``meta.json`` carries the
+block.
 """
 
 from __future__ import annotations
@@ -32,6 +42,10 @@ FINISH_DEFAULTS: dict[str, float] = {"threshold_um": 60.0, "gain": 1.0, "window"
                                      "max_condition": 50.0}  # fmt: skip
 _LIMITS = {"threshold_um": (0.0, 1000.0), "gain": (0.0, 2.0), "window": (2, 100),
            "max_condition": (1.0, 1e6)}  # fmt: skip
+# the stand-off landing (units of ξ), chosen on tuning seeds (500,000-500,199, ξ = 10 µm) over
+# the five precision-benchmark PPO runs: 2 / 3 against 2.5 / 3.5 and none (docs/agents.md)
+STANDOFF, REACH = 2.0, 3.0
+VERSION = 2  # of the finisher's behaviour; 2: the stand-off landing (a benchmark re-evaluates)
 
 
 def finish_settings(block: Any) -> dict[str, float]:
@@ -66,6 +80,7 @@ class JacobianFinish:
         # µm per unit of the observation's normalized error (entries 4-5)
         self.half_um = np.array([u.width_px / 2.0 * u.pixel_size_um[0],
                                  u.height_px / 2.0 * u.pixel_size_um[1]])  # fmt: skip
+        self.tolerance_um = float(u.task.tolerance_um)  # ξ when the observation does not say
         self._rows: list[dict[str, Any]] = []
 
     def _row(self, i: int) -> dict[str, Any]:
@@ -91,15 +106,27 @@ class JacobianFinish:
         elif mem["last"] is not None:
             a_prev, e_prev = mem["last"]
             mem["moves"] = [*mem["moves"], (a_prev, e - e_prev)][-self.settings["window"]:]
-        near = np.linalg.norm(e) < self.settings["threshold_um"]
-        jac = self._jacobian(mem["moves"]) if near else None
-        if jac is not None:  # the finishing step; the agent is not asked (it keeps no state)
-            a = np.clip(-self.settings["gain"] * np.linalg.solve(jac, e), -1.0, 1.0)
+        jac = self._jacobian(mem["moves"])
+        xi = self._tolerance(obs)
+        if jac is not None and np.linalg.norm(e) < self.settings["threshold_um"]:
+            a = self._step(jac, e, xi)  # the finishing step; the agent is not asked (no state)
         else:
             a, _ = self.agent.predict(obs[None], deterministic=deterministic)
             a = np.clip(np.asarray(a, np.float64).reshape(-1), -1.0, 1.0)
+            if jac is not None and np.linalg.norm(e + jac @ a) < STANDOFF * xi:
+                a = self._step(jac, e, xi)  # the agent's move would land from afar
         mem["last"] = (a, e)
         return a.astype(np.float32)
+
+    def _step(self, jac: np.ndarray, e: np.ndarray, xi: float) -> np.ndarray:
+        """The servo's step towards the target, or towards the stand-off point from afar."""
+        distance = float(np.linalg.norm(e))
+        aim = e if distance <= REACH * xi else e - STANDOFF * xi * e / distance
+        return np.clip(-self.settings["gain"] * np.linalg.solve(jac, aim), -1.0, 1.0)
+
+    def _tolerance(self, obs: np.ndarray) -> float:
+        """ξ (µm): the observed one (entry 9, log10(ξ / 10 µm)) or the task's."""
+        return 10.0 * 10.0 ** float(obs[9]) if obs.shape[0] > 9 else self.tolerance_um
 
     def _jacobian(self, moves: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray | None:
         """Ĵ (2 × 2, µm per unit action) of the moves, None if they do not determine it."""

@@ -217,6 +217,17 @@ def test_a_model_is_refused_on_observations_it_was_not_trained_on():
         build_policy(resolve_policy("pixel"), gym.make("CTROCT-Coords-v1"))
 
 
+def test_two_policies_of_one_name_are_refused_before_any_episode(tmp_path):
+    import shutil
+
+    for run in ("a", "b"):
+        shutil.copytree(MODELS_DIR / "ppo_coords", tmp_path / run)
+    twins = [str(tmp_path / run / "model.zip") for run in ("a", "b")]
+    with pytest.raises(ValueError, match=r"share the name\(s\) \['model'\]"):
+        ev.evaluate(twins, episodes=1, out=tmp_path / "out", plots=False, progress=False)
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize(("name", "env_id"), [("servo", "CTROCT-Coords-v1"),
                                               ("servo3d", "CTROCT3D-Coords-v1")])  # fmt: skip
 def test_one_protocol_for_plane_and_volume_with_the_bench_time_of_each_episode(

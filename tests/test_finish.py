@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 
 import ctr_oct_env  # noqa: F401
-from ctr_oct_env.agents.finish import FINISH_DEFAULTS, JacobianFinish, finish_settings
+from ctr_oct_env.agents.finish import (
+    FINISH_DEFAULTS,
+    REACH,
+    STANDOFF,
+    JacobianFinish,
+    finish_settings,
+)
 
 ENV = "CTROCT-Coords-v1"
 
@@ -25,9 +31,12 @@ class Fixed:
         return np.tile(self.action, (len(obs), 1)), None
 
 
-def _obs(error_um: np.ndarray, half_um: np.ndarray) -> np.ndarray:
-    obs = np.zeros(9, np.float32)
+def _obs(error_um: np.ndarray, half_um: np.ndarray, tolerance_feature: float | None = None
+         ) -> np.ndarray:
+    obs = np.zeros(9 if tolerance_feature is None else 10, np.float32)
     obs[4:6] = error_um / half_um
+    if tolerance_feature is not None:
+        obs[9] = tolerance_feature
     return obs
 
 
@@ -55,6 +64,32 @@ def test_near_the_target_it_takes_the_newton_step_of_the_agents_moves() -> None:
         a, _ = far.predict(_obs(np.array([35.0, -20.0]), half)[None],
                            episode_start=np.array([start]))  # fmt: skip
         assert np.allclose(a, agents[0].action)  # never within 1 µm: the agent throughout
+
+
+@pytest.mark.parametrize("told", [False, True], ids=["task's xi", "observed xi"])
+def test_a_move_that_would_land_from_afar_stops_short_then_finishes_from_close_by(told) -> None:
+    """On a linear plant, an agent's move that would end within STANDOFF·ξ of the target from
+    afar is replaced by one ending STANDOFF·ξ short of it along the error; from there (within
+    REACH·ξ) the finisher lands on the target. ξ is the task's, or the observed one."""
+    env = gym.make(ENV, config={"task": {"tolerance_um": 30 if told else 10}})
+    jac = np.array([[400.0, 50.0], [-80.0, 300.0]])  # µm per unit action
+    finisher = JacobianFinish(Fixed((0.3, -0.2)), env, {"threshold_um": 60.0})
+    feature = 0.0 if told else None  # log10(ξ / 10 µm): ξ = 10 µm
+    half, xi = finisher.half_um, 10.0
+    e = np.array([100.0, 30.0])
+    for k, action in enumerate([(0.3, -0.2), (-0.1, 0.4)]):  # two moves: Ĵ is known
+        finisher.agent = Fixed(action)
+        a, _ = finisher.predict(_obs(e, half, feature), episode_start=np.array(k == 0))
+        assert np.allclose(a, action)
+        e = e + jac @ a
+    assert np.linalg.norm(e) > REACH * xi
+    finisher.agent = Fixed(tuple(np.linalg.solve(jac, np.array([3.0, 0.0]) - e)))  # lands at 3 µm
+    a, _ = finisher.predict(_obs(e, half, feature), episode_start=np.array(False))
+    direction = e / np.linalg.norm(e)
+    e = e + jac @ a
+    assert np.allclose(e, STANDOFF * xi * direction, atol=1e-3)  # short of it, along the error
+    a, _ = finisher.predict(_obs(e, half, feature), episode_start=np.array(False))
+    assert np.linalg.norm(e + jac @ a) < 1e-3  # within threshold_um and REACH·ξ: on the target
 
 
 def test_rows_keep_their_own_moves_and_a_new_episode_forgets_them() -> None:

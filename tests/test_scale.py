@@ -442,3 +442,20 @@ def test_a_run_made_before_bench_time_is_retimed_only_if_its_episodes_repeat(tmp
     moved = {"nominal": [{**again["nominal"][0], "final_error_um": 4.6}]}
     with pytest.raises(ValueError, match="gave other nominal episodes"):
         benchmark.retimed(old, moved, tmp_path)
+
+
+def test_a_run_of_an_older_finisher_is_evaluated_again_not_trained_again(tmp_path, monkeypatch):
+    from ctr_oct_env.agents.finish import VERSION
+
+    runs = {r.agent: r for r in benchmark.runs(benchmark.load_spec("precision"))}
+    old = {"id": "finish_coords_xy_s0", "model": "best_model.zip", "results": {}, "episodes": {}}
+    assert benchmark._stale_finisher(runs["finish"], old)  # recorded before versions: 1
+    assert not benchmark._stale_finisher(runs["finish"], {**old, "finisher": VERSION})
+    assert not benchmark._stale_finisher(runs["ppo"], old)  # no finisher, nothing to redo
+    calls = []
+    rows = {"nominal": [{"seed": 1, "success": True}]}
+    monkeypatch.setattr(benchmark, "_evaluate_model",
+                        lambda run, model: calls.append(model) or ({"nominal": {}}, rows))
+    record = benchmark.reevaluated(runs["finish"], old, tmp_path)
+    assert calls == [tmp_path / "best_model.zip"] and record["finisher"] == VERSION
+    assert json.loads((tmp_path / "run.json").read_text())["episodes"] == rows

@@ -1,6 +1,7 @@
 # PPO on CTROCT-Coords-v1, task "xy", evaluated with the Jacobian finisher (ctr_oct_env.agents
 # .finish): the agent approaches; within 60 µm of the target a Jacobian fitted to its own last
-# moves gives the final steps, as the paper's servo would. Training is ppo_coords.yaml's (the
+# moves gives the final steps, as the paper's servo would, and no move lands inside the tolerance
+# from farther than 3 ξ (it stops 2 ξ short first). Training is ppo_coords.yaml's (the
 # finisher is not trained: it acts only where the saved model is evaluated).
 # ctr-oct train --algo ppo --env CTROCT-Coords-v1 --config configs/agents/ppo_coords_finish.yaml
 CTROCT-Coords-v1:
