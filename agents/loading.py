@@ -35,7 +35,8 @@ MODELS_DIR = Path(ctr_oct_env.__file__).resolve().parent / "models"
 # Every shipped model, plane and volume: its name → its folder under models/ (meta.json there
 # names the id it observes, see observes_volume).
 SHIPPED: dict[str, str] = {"ppo": "ppo_coords", "sac": "sac_coords", "pixel": "ppo_image",
-                           "tolerance": "ppo_coords_tolerance", "sac3d": "sac_coords3d",
+                           "tolerance": "ppo_coords_tolerance", "finish": "ppo_coords_finish",
+                           "residual": "ppo_coords_residual", "sac3d": "sac_coords3d",
                            "ppo3d": "ppo_coords3d", "pixel3d": "sac_image3d"}  # fmt: skip
 ALGO_OF_POLICY_MODULE = {"stable_baselines3.sac": "sac", "stable_baselines3.td3": "td3"}
 SERVO_ENV = "CTROCT-Coords-v1"

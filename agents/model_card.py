@@ -203,6 +203,17 @@ def card(folder: str | Path) -> str:
                  "`task.observe_tolerance`): its observation ends with the episode's ξ, so it "
                  "runs on an env made with `observe_tolerance` and the ξ of your choice."
                  if told else "")
+    residual = (meta.get("config") or {}).get("residual")
+    if residual is not None:
+        told_text += (f"\nIt is a residual policy (`ctr_oct_env.agents.residual`, the `residual` "
+                      f"block of its config): its action is a learned correction added to the "
+                      f"`{residual.get('servo', 'servo-tuned')}` servo's command; the harness and "
+                      "`load_policy` run the servo beside it.")
+    if (meta.get("config") or {}).get("finish") is not None:
+        told_text += ("\nIt acts with the Jacobian finisher (`ctr_oct_env.agents.finish`, the "
+                      "`finish` block of its config): the agent approaches, a Jacobian fitted to "
+                      "its own moves takes the last steps; the harness and `load_policy` apply "
+                      "it, as they apply the statistics.")
     return f"""# `{name}`: {ALGO_NAMES.get(algo, algo)} on `{env_id}`
 
 <!-- Written by `ctr-oct cards` (ctr_oct_env/agents/model_card.py) from meta.json: do not edit;

@@ -487,7 +487,8 @@ def _add_claim(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument(
-        "model", help="shipped name (ppo, sac, pixel; 3-D: sac3d, ppo3d, pixel3d) or model folder"
+        "model", help="shipped name (ppo, sac, pixel, tolerance, finish, residual; 3-D: sac3d, "
+        "ppo3d, pixel3d) or model folder"
     )
     p.add_argument("--from-run", dest="run", default=None, help="run folder of ctr-oct train")
     p.add_argument("--episodes", type=int, default=100, help="held-out episodes per condition")

@@ -1,0 +1,39 @@
+CTROCT-Coords-v1:
+  batch_size: 256
+  clip_range: 0.2
+  ent_coef: 0.0
+  env_kwargs:
+    config:
+      task:
+        tolerance_um: 10
+    task: xy
+  env_wrapper: ctr_oct_env.agents.wrappers.TrueSuccessBonus
+  gae_lambda: 0.95
+  gamma: 0.97
+  learning_rate: lin_5e-4
+  n_envs: 16
+  n_epochs: 10
+  n_steps: 128
+  n_timesteps: 150000
+  normalize: '{''norm_obs'': True, ''norm_reward'': True}'
+  policy: MlpPolicy
+  policy_kwargs:
+    log_std_init: -1.0
+    net_arch:
+    - 64
+    - 64
+ctr_oct:
+  algo: ppo
+  checkpoint_freq: 100000
+  distill: null
+  eval_episodes: 50
+  eval_freq: 20000
+  finish:
+    gain: 1.0
+    max_condition: 50
+    threshold_um: 60
+    window: 8
+  pretrain: null
+  residual: null
+  seed: 4
+  vec_env: native
