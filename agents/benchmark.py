@@ -633,12 +633,14 @@ def publish_results(agg: dict[str, Any], outcome: Outcome, command: str, folder:
     from ctr_oct_env.agents import across_runs
 
     p = "benchmark" if outcome.spec.name == DEFAULT_SPEC else f"benchmark_{outcome.spec.name}"
-    publish.write_result(f"{p}_protocol", across_runs.protocol(outcome), command, folder)
-    for cond in agg["conditions"]:
-        publish.write_result(f"{p}_{cond}", across_runs.table(agg, cond), command, folder)
-    publish.write_result(f"{p}_improvement", across_runs.improvement_table(agg), command, folder)
-    publish.write_result(f"{p}_findings", across_runs.findings(agg), command, folder)
-    publish.write_result(f"{p}_runs", across_runs.runs_table(outcome.records), command, folder)
+    uses = tuple(sorted({m for r in runs(outcome.spec) for m in _finisher_version(r)}))
+    bodies = {"protocol": across_runs.protocol(outcome),
+              **{cond: across_runs.table(agg, cond) for cond in agg["conditions"]},
+              "improvement": across_runs.improvement_table(agg),
+              "findings": across_runs.findings(agg),
+              "runs": across_runs.runs_table(outcome.records)}  # fmt: skip
+    for part, body in bodies.items():
+        publish.write_result(f"{p}_{part}", body, command, folder, mechanisms=uses)
     for fig in PUBLISHED:
         if (outcome.out / fig).is_file():
             shutil.copy(outcome.out / fig, Path(folder) / f"{p}_{fig}")

@@ -14,7 +14,9 @@ copies the fragments into the blocks (:func:`refresh`); a test checks the blocks
 so a published figure can only change by re-running the command that measures it.
 ``ctr-oct report --check`` (:func:`stale`) lists the fragments whose fingerprints are not the
 current simulator's, that have none, or that name no id at the latest env version, so a
-behaviour change cannot hide behind figures measured before it.
+behaviour change cannot hide behind figures measured before it. A fragment whose figures also
+depend on a policy-side mechanism (the Jacobian finisher) records that mechanism's version
+(:func:`mechanism_versions`), and is stale once the version moves.
 """
 
 from __future__ import annotations
@@ -89,33 +91,51 @@ def machine() -> str:
 
 SIMULATOR = "; simulator "  # the provenance line's fingerprints: "; simulator ID HASH, ID HASH"
 _FINGERPRINT = re.compile(r"(CTROCT[\w-]+) ([0-9a-f]{12})")
+_VERSION = re.compile(r"; ([a-z]+) version (\d+)")  # "; finisher version 2"
+
+
+def mechanism_versions() -> dict[str, int]:
+    """The policy-side mechanisms a published figure may depend on beyond the simulator, name →
+    version: the Jacobian finisher (:data:`ctr_oct_env.agents.finish.VERSION`)."""
+    from ctr_oct_env.agents.finish import VERSION as finisher
+
+    return {"finisher": finisher}
 
 
 def provenance(command: str, cwd: Path | None = None,
-               fingerprints: dict[str, str] | None = None) -> str:
-    """The line that ends every fragment: what wrote it, from which commit, where and when, and
-    on which simulator (``fingerprints``: id → fingerprint)."""
+               fingerprints: dict[str, str] | None = None,
+               versions: dict[str, int] | None = None) -> str:  # fmt: skip
+    """The line that ends every fragment: what wrote it, from which commit, where and when, on
+    which simulator (``fingerprints``: id → fingerprint) and with which versions of the policy
+    mechanisms its figures depend on (``versions``: name → version)."""
     today = _dt.datetime.now(_dt.timezone.utc).date().isoformat()
     sim = SIMULATOR + ", ".join(f"{k} {v}" for k, v in fingerprints.items()) if fingerprints else ""
+    sim += "".join(f"; {k} version {v}" for k, v in (versions or {}).items())
     return (f"<sub>Written by `{command}` at commit {commit(cwd)} on {machine()}, {today}"
             f"{sim}.</sub>\n")  # fmt: skip
 
 
 def write_result(
     name: str, body: str, command: str, folder: str | Path = RESULTS_DIR,
-    env_ids: tuple[str, ...] | None = None,
+    env_ids: tuple[str, ...] | None = None, mechanisms: tuple[str, ...] = (),
 ) -> Path:  # fmt: skip
     """Write ``folder/name.md``: ``body`` (Markdown) followed by the provenance line, with the
     fingerprints of ``env_ids`` (None: every id, the conservative choice: a change of any id's
-    behaviour then marks the fragment stale)."""
+    behaviour then marks the fragment stale) and the versions of the policy ``mechanisms`` its
+    figures depend on (names of :func:`mechanism_versions`)."""
     from ctr_oct_env.fingerprint import fingerprints
 
     if not re.fullmatch(_NAME, name):
         raise ValueError(f"result name {name!r}: use lower-case letters, digits and '_'")
+    known = mechanism_versions() if mechanisms else {}
+    unknown = sorted(set(mechanisms) - set(known))
+    if unknown:
+        raise ValueError(f"mechanisms {unknown}: the versioned ones are {sorted(known)}")
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.md"
-    line = provenance(command, fingerprints=fingerprints(env_ids))
+    line = provenance(command, fingerprints=fingerprints(env_ids),
+                      versions={m: known[m] for m in mechanisms})  # fmt: skip
     path.write_text(body.rstrip("\n") + "\n\n" + line)
     return path
 
@@ -128,10 +148,17 @@ def measured_on(path: str | Path) -> dict[str, str] | None:
     return dict(_FINGERPRINT.findall(last.split(SIMULATOR, 1)[1]))
 
 
+def measured_with(path: str | Path) -> dict[str, int]:
+    """The policy mechanisms' versions a fragment's provenance line records (name → version)."""
+    last = Path(path).read_text().rstrip("\n").splitlines()[-1]
+    return {name: int(v) for name, v in _VERSION.findall(last)}
+
+
 def stale(folder: str | Path = RESULTS_DIR) -> dict[str, str]:
     """Fragment name → why it is stale: it has no fingerprints, they differ from the current
-    simulator's, or they name no id at :data:`~ctr_oct_env.registration.LATEST_VERSION` (it was
-    measured before that version existed)."""
+    simulator's, they name no id at :data:`~ctr_oct_env.registration.LATEST_VERSION` (it was
+    measured before that version existed), or a policy mechanism it records has another version
+    now."""
     from ctr_oct_env.fingerprint import fingerprints
     from ctr_oct_env.registration import LATEST_VERSION
 
@@ -150,6 +177,13 @@ def stale(folder: str | Path = RESULTS_DIR) -> dict[str, str]:
         if moved:
             out[path.stem] = "measured on another simulator: " + ", ".join(
                 f"{k} {recorded[k]} (now {current.get(k, 'not an id')})" for k in moved)
+            continue
+        used = measured_with(path)
+        now = mechanism_versions() if used else {}
+        moved = [k for k, v in used.items() if now.get(k) != v]
+        if moved:
+            out[path.stem] = "measured with another policy mechanism: " + ", ".join(
+                f"{k} version {used[k]} (now {now.get(k, 'not versioned')})" for k in moved)
     return out
 
 

@@ -60,6 +60,29 @@ def test_a_behaviour_change_makes_the_fragments_measured_before_it_stale(
     assert "CTROCT-Coords-v1" in publish.stale(tmp_path)["demo"]
 
 
+def test_a_fragment_of_the_finisher_is_stale_once_the_finisher_changes(
+    tmp_path: Path, monkeypatch
+) -> None:
+    from ctr_oct_env.agents import finish
+
+    ids = ("CTROCT-Coords-v1",)
+    path = publish.write_result("curve", "| a |", "ctr-oct demo", folder=tmp_path, env_ids=ids,
+                                mechanisms=("finisher",))  # fmt: skip
+    publish.write_result("plain", "| b |", "ctr-oct demo", folder=tmp_path, env_ids=ids)
+    assert publish.measured_with(path) == {"finisher": finish.VERSION}
+    assert publish.stale(tmp_path) == {}
+    monkeypatch.setattr(finish, "VERSION", finish.VERSION + 1)
+    found = publish.stale(tmp_path)
+    assert set(found) == {"curve"}, found  # the fragment that does not use it stays current
+    assert f"finisher version {finish.VERSION - 1} (now {finish.VERSION})" in found["curve"]
+    try:
+        publish.write_result("x", "| c |", "ctr-oct demo", folder=tmp_path, mechanisms=("gain",))
+    except ValueError as err:
+        assert "gain" in str(err) and "finisher" in str(err)
+    else:
+        raise AssertionError("an unknown mechanism was accepted")
+
+
 def test_refresh_rewrites_a_stale_block(tmp_path: Path) -> None:
     results = tmp_path / "results"
     publish.write_result("demo", "| a |\n|---|\n| 1 |", "ctr-oct demo", folder=results,

@@ -4,7 +4,9 @@ Each submodule ``NAME`` exposes ``measure(quick: bool) -> dict[str, float]`` ret
 named with their units (``compliant_warm_solves_per_s``, ``render_ms_median``) and
 ``describe(figures) -> str`` for the human-readable table, and may expose
 ``publish(figures) -> dict[str, str]``: Markdown fragments by result name, written to
-``docs/results/`` by ``ctr-oct bench NAME --publish`` (see :mod:`ctr_oct_env.publish`). A
+``docs/results/`` by ``ctr-oct bench NAME --publish`` (see :mod:`ctr_oct_env.publish`), and
+``MECHANISMS``, the policy mechanisms its figures depend on (their versions go in the
+fragments' provenance). A
 module whose ``measure`` takes ``split`` (:data:`SPLIT_BENCHES`) runs on the seeds of a split
 (``ctr-oct bench NAME --split validation``: a decision's confirmation); only the test split
 publishes.
@@ -75,7 +77,8 @@ def run(
         flags += f" --env-version {version}" if version is not None else ""
         command = f"ctr-oct bench {name}{flags} --publish"
         for result, body in module.publish(figures).items():
-            _publish.write_result(result, body, command, folder=publish)
+            _publish.write_result(result, body, command, folder=publish,
+                                  mechanisms=getattr(module, "MECHANISMS", ()))
     if as_json:
         return json.dumps(figures, sort_keys=True)
     header = f"ctr-oct bench {name}  ({platform.processor() or platform.machine()}, "

@@ -29,6 +29,7 @@ RUNS = Path("reports/benchmark_precision")  # the folder of ctr-oct benchmark --
 TOLERANCES_UM = (5.0, 10.0, 20.0, 30.0, 60.0)
 SERVOS = ("servo", "servo-tuned")
 ENV_ID = "CTROCT-Coords-v1"
+MECHANISMS = ("finisher",)  # the finish agent's figures are the finisher's (publish.py)
 
 
 def _models(folder: Path) -> dict[str, list[Path]]:
