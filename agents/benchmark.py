@@ -360,9 +360,9 @@ def retimed(record: dict[str, Any], rows: dict[str, list], folder: Path) -> dict
 
 def _finisher_version(run: Run) -> dict[str, int]:
     """What a run evaluated with the Jacobian finisher records of it: the finisher's version."""
-    from ctr_oct_env.agents.finish import VERSION
+    from ctr_oct_env.agents.finish import versions
 
-    return {} if run.config.get("finish") is None else {"finisher": VERSION}
+    return {} if run.config.get("finish") is None else versions()
 
 
 def _stale_finisher(run: Run, record: dict[str, Any]) -> bool:
@@ -633,14 +633,14 @@ def publish_results(agg: dict[str, Any], outcome: Outcome, command: str, folder:
     from ctr_oct_env.agents import across_runs
 
     p = "benchmark" if outcome.spec.name == DEFAULT_SPEC else f"benchmark_{outcome.spec.name}"
-    uses = tuple(sorted({m for r in runs(outcome.spec) for m in _finisher_version(r)}))
+    versions = {k: v for r in runs(outcome.spec) for k, v in _finisher_version(r).items()}
     bodies = {"protocol": across_runs.protocol(outcome),
               **{cond: across_runs.table(agg, cond) for cond in agg["conditions"]},
               "improvement": across_runs.improvement_table(agg),
               "findings": across_runs.findings(agg),
               "runs": across_runs.runs_table(outcome.records)}  # fmt: skip
     for part, body in bodies.items():
-        publish.write_result(f"{p}_{part}", body, command, folder, mechanisms=uses)
+        publish.write_result(f"{p}_{part}", body, command, folder, versions=versions)
     for fig in PUBLISHED:
         if (outcome.out / fig).is_file():
             shutil.copy(outcome.out / fig, Path(folder) / f"{p}_{fig}")

@@ -48,6 +48,12 @@ STANDOFF, REACH = 2.0, 3.0
 VERSION = 2  # of the finisher's behaviour; 2: the stand-off landing (a benchmark re-evaluates)
 
 
+def versions() -> dict[str, int]:
+    """The policy mechanisms' versions a published figure records (ctr_oct_env.publish) and
+    ``ctr-oct report --check`` compares: the finisher's."""
+    return {"finisher": VERSION}
+
+
 def finish_settings(block: Any) -> dict[str, float]:
     """A config's ``finish`` block with its defaults, validated (ValueError naming the key)."""
     if block is True:

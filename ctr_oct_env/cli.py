@@ -522,7 +522,9 @@ def _report(args: argparse.Namespace) -> int:
         return 2
     root = Path(args.root)
     if args.check:
-        found = publish.stale(root / publish.RESULTS_DIR)
+        from ctr_oct_env.agents.finish import versions
+
+        found = publish.stale(root / publish.RESULTS_DIR, versions())
         for name, why in found.items():
             print(f"{publish.RESULTS_DIR / name}.md: {why}")
         print(f"{len(found)} stale result file(s)" if found else "no stale result files")

@@ -15,8 +15,9 @@ so a published figure can only change by re-running the command that measures it
 ``ctr-oct report --check`` (:func:`stale`) lists the fragments whose fingerprints are not the
 current simulator's, that have none, or that name no id at the latest env version, so a
 behaviour change cannot hide behind figures measured before it. A fragment whose figures also
-depend on a policy-side mechanism (the Jacobian finisher) records that mechanism's version
-(:func:`mechanism_versions`), and is stale once the version moves.
+depend on a policy-side mechanism (the Jacobian finisher) records that mechanism's version,
+given by the command that wrote it, and is stale once the version the check is given moves
+(the policies live above this module: ``ctr-oct report --check`` passes their versions).
 """
 
 from __future__ import annotations
@@ -94,14 +95,6 @@ _FINGERPRINT = re.compile(r"(CTROCT[\w-]+) ([0-9a-f]{12})")
 _VERSION = re.compile(r"; ([a-z]+) version (\d+)")  # "; finisher version 2"
 
 
-def mechanism_versions() -> dict[str, int]:
-    """The policy-side mechanisms a published figure may depend on beyond the simulator, name →
-    version: the Jacobian finisher (:data:`ctr_oct_env.agents.finish.VERSION`)."""
-    from ctr_oct_env.agents.finish import VERSION as finisher
-
-    return {"finisher": finisher}
-
-
 def provenance(command: str, cwd: Path | None = None,
                fingerprints: dict[str, str] | None = None,
                versions: dict[str, int] | None = None) -> str:  # fmt: skip
@@ -117,25 +110,25 @@ def provenance(command: str, cwd: Path | None = None,
 
 def write_result(
     name: str, body: str, command: str, folder: str | Path = RESULTS_DIR,
-    env_ids: tuple[str, ...] | None = None, mechanisms: tuple[str, ...] = (),
+    env_ids: tuple[str, ...] | None = None, versions: dict[str, int] | None = None,
 ) -> Path:  # fmt: skip
     """Write ``folder/name.md``: ``body`` (Markdown) followed by the provenance line, with the
     fingerprints of ``env_ids`` (None: every id, the conservative choice: a change of any id's
-    behaviour then marks the fragment stale) and the versions of the policy ``mechanisms`` its
-    figures depend on (names of :func:`mechanism_versions`)."""
+    behaviour then marks the fragment stale) and ``versions``, the version of each policy
+    mechanism its figures depend on (name → version, e.g. ``{"finisher": 2}``)."""
     from ctr_oct_env.fingerprint import fingerprints
 
     if not re.fullmatch(_NAME, name):
         raise ValueError(f"result name {name!r}: use lower-case letters, digits and '_'")
-    known = mechanism_versions() if mechanisms else {}
-    unknown = sorted(set(mechanisms) - set(known))
-    if unknown:
-        raise ValueError(f"mechanisms {unknown}: the versioned ones are {sorted(known)}")
+    for mechanism, version in (versions or {}).items():
+        if not re.fullmatch("[a-z]+", mechanism) or isinstance(version, bool) \
+                or not isinstance(version, int):  # fmt: skip
+            raise ValueError(f"versions: {mechanism!r}: {version!r}: give a lower-case name "
+                             "and an integer version")  # fmt: skip
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"{name}.md"
-    line = provenance(command, fingerprints=fingerprints(env_ids),
-                      versions={m: known[m] for m in mechanisms})  # fmt: skip
+    line = provenance(command, fingerprints=fingerprints(env_ids), versions=versions)
     path.write_text(body.rstrip("\n") + "\n\n" + line)
     return path
 
@@ -154,11 +147,11 @@ def measured_with(path: str | Path) -> dict[str, int]:
     return {name: int(v) for name, v in _VERSION.findall(last)}
 
 
-def stale(folder: str | Path = RESULTS_DIR) -> dict[str, str]:
+def stale(folder: str | Path, versions: dict[str, int]) -> dict[str, str]:
     """Fragment name → why it is stale: it has no fingerprints, they differ from the current
     simulator's, they name no id at :data:`~ctr_oct_env.registration.LATEST_VERSION` (it was
-    measured before that version existed), or a policy mechanism it records has another version
-    now."""
+    measured before that version existed), or a policy mechanism it records is not at its
+    current version in ``versions`` (name → version; ``ctr_oct_env.agents.finish.versions``)."""
     from ctr_oct_env.fingerprint import fingerprints
     from ctr_oct_env.registration import LATEST_VERSION
 
@@ -179,11 +172,10 @@ def stale(folder: str | Path = RESULTS_DIR) -> dict[str, str]:
                 f"{k} {recorded[k]} (now {current.get(k, 'not an id')})" for k in moved)
             continue
         used = measured_with(path)
-        now = mechanism_versions() if used else {}
-        moved = [k for k, v in used.items() if now.get(k) != v]
+        moved = [k for k, v in used.items() if versions.get(k) != v]
         if moved:
             out[path.stem] = "measured with another policy mechanism: " + ", ".join(
-                f"{k} version {used[k]} (now {now.get(k, 'not versioned')})" for k in moved)
+                f"{k} version {used[k]} (now {versions.get(k, 'not given')})" for k in moved)
     return out
 
 

@@ -7,9 +7,11 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from ctr_oct_env import publish, stats
 from ctr_oct_env.actuators import drive_error
+from ctr_oct_env.agents import finish
 from ctr_oct_env.agents.benchmark import load_spec
 from ctr_oct_env.envs import default_config
 
@@ -39,7 +41,7 @@ def test_every_result_file_is_shown_and_says_where_it_comes_from() -> None:
 def test_no_result_file_was_measured_on_another_simulator() -> None:
     """``ctr-oct report --check``: every fragment was measured on the current simulator, on the
     latest env version."""
-    assert publish.stale(RESULTS) == {}
+    assert publish.stale(RESULTS, finish.versions()) == {}
 
 
 def test_a_behaviour_change_makes_the_fragments_measured_before_it_stale(
@@ -50,37 +52,29 @@ def test_a_behaviour_change_makes_the_fragments_measured_before_it_stale(
     ids = ("CTROCT-Coords-v0", "CTROCT-Coords-v1")
     path = publish.write_result("demo", "| a |", "ctr-oct demo", folder=tmp_path, env_ids=ids)
     assert publish.measured_on(path) == fingerprint.fingerprints(ids)
-    assert publish.stale(tmp_path) == {}
+    assert publish.stale(tmp_path, {}) == {}
     (tmp_path / "old.md").write_text("| b |\n\n<sub>Written by `ctr-oct old` at commit x.</sub>\n")
     publish.write_result("v0", "| c |", "ctr-oct v0", folder=tmp_path, env_ids=ids[:1])
-    found = publish.stale(tmp_path)
+    found = publish.stale(tmp_path, {})
     assert set(found) == {"old", "v0"}  # no fingerprint; measured before -v1 existed
     assert "no simulator fingerprint" in found["old"] and "no -v1 id" in found["v0"]
     monkeypatch.setattr(fingerprint, "_cached", lambda env_id: "0123456789ab")
-    assert "CTROCT-Coords-v1" in publish.stale(tmp_path)["demo"]
+    assert "CTROCT-Coords-v1" in publish.stale(tmp_path, {})["demo"]
 
 
-def test_a_fragment_of_the_finisher_is_stale_once_the_finisher_changes(
-    tmp_path: Path, monkeypatch
-) -> None:
-    from ctr_oct_env.agents import finish
-
-    ids = ("CTROCT-Coords-v1",)
+def test_a_fragment_of_the_finisher_is_stale_once_the_finisher_changes(tmp_path: Path) -> None:
+    ids, now = ("CTROCT-Coords-v1",), finish.versions()
     path = publish.write_result("curve", "| a |", "ctr-oct demo", folder=tmp_path, env_ids=ids,
-                                mechanisms=("finisher",))  # fmt: skip
+                                versions=now)  # fmt: skip
     publish.write_result("plain", "| b |", "ctr-oct demo", folder=tmp_path, env_ids=ids)
-    assert publish.measured_with(path) == {"finisher": finish.VERSION}
-    assert publish.stale(tmp_path) == {}
-    monkeypatch.setattr(finish, "VERSION", finish.VERSION + 1)
-    found = publish.stale(tmp_path)
+    assert publish.measured_with(path) == now == {"finisher": finish.VERSION}
+    assert publish.stale(tmp_path, now) == {}
+    found = publish.stale(tmp_path, {"finisher": finish.VERSION + 1})
     assert set(found) == {"curve"}, found  # the fragment that does not use it stays current
-    assert f"finisher version {finish.VERSION - 1} (now {finish.VERSION})" in found["curve"]
-    try:
-        publish.write_result("x", "| c |", "ctr-oct demo", folder=tmp_path, mechanisms=("gain",))
-    except ValueError as err:
-        assert "gain" in str(err) and "finisher" in str(err)
-    else:
-        raise AssertionError("an unknown mechanism was accepted")
+    assert f"finisher version {finish.VERSION} (now {finish.VERSION + 1})" in found["curve"]
+    assert "not given" in publish.stale(tmp_path, {})["curve"]
+    with pytest.raises(ValueError, match="'gain'"):
+        publish.write_result("x", "| c |", "ctr-oct demo", folder=tmp_path, versions={"gain": 1.5})
 
 
 def test_refresh_rewrites_a_stale_block(tmp_path: Path) -> None:

@@ -18,8 +18,12 @@ from ctr_oct_env.agents.loading import MODELS_DIR, build_policy, resolve_policy
 
 
 def test_shipped_models_are_small():
-    total = sum(f.stat().st_size for f in MODELS_DIR.rglob("*") if f.is_file())
-    assert total < 3_000_000
+    """The wheel carries every shipped model: a few MB in all (nine models: the pixel ones about
+    0.8 MB each, the coordinate ones 0.2-0.3 MB), none over 1 MB."""
+    sizes = {d.name: sum(f.stat().st_size for f in d.rglob("*") if f.is_file())
+             for d in MODELS_DIR.iterdir() if d.is_dir()}  # fmt: skip
+    assert sum(sizes.values()) < 3_500_000, sizes
+    assert max(sizes.values()) < 1_000_000, sizes
 
 
 def test_same_seeds_same_numbers(tmp_path):

@@ -5,8 +5,8 @@ named with their units (``compliant_warm_solves_per_s``, ``render_ms_median``) a
 ``describe(figures) -> str`` for the human-readable table, and may expose
 ``publish(figures) -> dict[str, str]``: Markdown fragments by result name, written to
 ``docs/results/`` by ``ctr-oct bench NAME --publish`` (see :mod:`ctr_oct_env.publish`), and
-``MECHANISMS``, the policy mechanisms its figures depend on (their versions go in the
-fragments' provenance). A
+``versions() -> dict[str, int]``, the versions of the policy mechanisms its figures depend on
+(they go in the fragments' provenance). A
 module whose ``measure`` takes ``split`` (:data:`SPLIT_BENCHES`) runs on the seeds of a split
 (``ctr-oct bench NAME --split validation``: a decision's confirmation); only the test split
 publishes.
@@ -76,9 +76,9 @@ def run(
         flags = (" --quick" if quick else "")
         flags += f" --env-version {version}" if version is not None else ""
         command = f"ctr-oct bench {name}{flags} --publish"
+        versions = module.versions() if hasattr(module, "versions") else None
         for result, body in module.publish(figures).items():
-            _publish.write_result(result, body, command, folder=publish,
-                                  mechanisms=getattr(module, "MECHANISMS", ()))
+            _publish.write_result(result, body, command, folder=publish, versions=versions)
     if as_json:
         return json.dumps(figures, sort_keys=True)
     header = f"ctr-oct bench {name}  ({platform.processor() or platform.machine()}, "

@@ -29,7 +29,6 @@ RUNS = Path("reports/benchmark_precision")  # the folder of ctr-oct benchmark --
 TOLERANCES_UM = (5.0, 10.0, 20.0, 30.0, 60.0)
 SERVOS = ("servo", "servo-tuned")
 ENV_ID = "CTROCT-Coords-v1"
-MECHANISMS = ("finisher",)  # the finish agent's figures are the finisher's (publish.py)
 
 
 def _models(folder: Path) -> dict[str, list[Path]]:
@@ -46,6 +45,13 @@ def _models(folder: Path) -> dict[str, list[Path]]:
 
 
 CONDITIONS = ("nominal", "randomized")
+
+
+def versions() -> dict[str, int]:
+    """The finish agent's figures are the Jacobian finisher's: its version (the provenance)."""
+    from ctr_oct_env.agents.finish import versions as finisher
+
+    return finisher()
 
 
 def _episodes(spec: Any, tolerance_um: float, seeds: list[int], condition: str
