@@ -23,6 +23,7 @@ import gymnasium as gym
 import numpy as np
 from scipy.stats import trim_mean
 
+from ctr_oct_env.agents.finish import versions as versions  # the finish agent's: provenance
 from ctr_oct_env.seeds import HELD_OUT_SEED
 
 RUNS = Path("reports/benchmark_precision")  # the folder of ctr-oct benchmark --spec precision
@@ -45,13 +46,6 @@ def _models(folder: Path) -> dict[str, list[Path]]:
 
 
 CONDITIONS = ("nominal", "randomized")
-
-
-def versions() -> dict[str, int]:
-    """The finish agent's figures are the Jacobian finisher's: its version (the provenance)."""
-    from ctr_oct_env.agents.finish import versions as finisher
-
-    return finisher()
 
 
 def _episodes(spec: Any, tolerance_um: float, seeds: list[int], condition: str
