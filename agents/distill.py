@@ -1,6 +1,6 @@
 """DAgger: a pixel policy trained to act as a coordinate teacher does (Ross et al., AISTATS 2011).
 
-The 3-D pixel agent (``CTROCT3D-Image-v1``) learns from pixels by imitation rather than by RL
+The 3-D pixel agent (``CTROCT3D-Image-v2``) learns from pixels by imitation rather than by RL
 from scratch (a CNN SAC from pixels costs ~0.4 s per gradient step on this machine's CPU). The
 teacher is a shipped coordinate agent (``sac3d``, which reads the tracker's numbers); its
 observation at each step is rebuilt from the step's public ``info`` (the tracked tip, the target,

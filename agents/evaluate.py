@@ -42,7 +42,14 @@ from ctr_oct_env.baselines.servos import SERVOS, VOLUME_SERVOS
 from ctr_oct_env.envs import EnvConfig
 from ctr_oct_env.evaluation import Outcome
 from ctr_oct_env.oct import SAMPLE_PRESETS
-from ctr_oct_env.registration import PLANE_IDS, VOLUME_IDS, family, latest
+from ctr_oct_env.registration import (
+    PLANE_IDS,
+    VOLUME_IDS,
+    at_version,
+    family,
+    latest,
+    simulator_version,
+)
 from ctr_oct_env.seeds import split_seeds
 
 BASELINES: tuple[str, ...] = ("servo", "servo-tuned")  # the paper's servo and the tuned one
@@ -68,14 +75,15 @@ def default_policies(env_id: str | None = None) -> tuple[str, ...]:
 
 def run_id(spec: PolicySpec, env_id: str | None) -> str:
     """The id the policy ``spec`` runs on: with no ``env_id`` the latest version of the id it
-    observes; with a Coords ``env_id`` (plane or volume) the id it observes at that version; with
+    observes; with a Coords ``env_id`` (plane or volume) the id it observes at that version
+    (:func:`~ctr_oct_env.registration.at_version` of its simulator's); with
     any other ``env_id``, that id, for a policy that observes it. Refuses the rest in one line."""
     if env_id is None:
         return latest(spec.env_id)
     if env_id not in (*PLANE_IDS, *VOLUME_IDS):
         raise ValueError(f"unknown env {env_id!r}; choose from {[*PLANE_IDS, *VOLUME_IDS]}")
     volume = env_id in VOLUME_IDS
-    own = f"{family(spec.env_id)}-v{env_id.rpartition('-v')[2]}"
+    own = at_version(spec.env_id, simulator_version(env_id))
     if (own in VOLUME_IDS) != volume:
         kind, other = ("a volume", "a plane") if volume else ("a plane", "a volume")
         raise ValueError(

@@ -81,9 +81,9 @@ def fingerprint(env_id: str) -> str:
 
 def fingerprints(env_ids: tuple[str, ...] | None = None) -> dict[str, str]:
     """The fingerprint of every registered id (or of ``env_ids``), computed once a process."""
-    from ctr_oct_env.registration import ENV3D_IDS, ENV3D_IDS_V1, ENV_IDS, ENV_IDS_V1
+    from ctr_oct_env.registration import ENV3D_IDS, ENV3D_IDS_V1, ENV_IDS, ENV_IDS_V1, OWN_IDS
 
-    ids = env_ids or (*ENV_IDS, *ENV3D_IDS, *ENV_IDS_V1, *ENV3D_IDS_V1)
+    ids = env_ids or (*ENV_IDS, *ENV3D_IDS, *ENV_IDS_V1, *ENV3D_IDS_V1, *OWN_IDS)
     return {env_id: _cached(env_id) for env_id in ids}
 
 

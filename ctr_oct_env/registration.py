@@ -34,22 +34,52 @@ ENV3D_IDS: tuple[str, ...] = tuple(_ENTRY_POINTS_3D)
 # .versioned): only what a bench can see ends an episode, and the 3-D start's depth is searched
 ENV_IDS_V1: tuple[str, ...] = tuple(i.replace("-v0", "-v1") for i in ENV_IDS)
 ENV3D_IDS_V1: tuple[str, ...] = tuple(i.replace("-v0", "-v1") for i in ENV3D_IDS)
+LATEST_VERSION = 1  # the newest version of every id: what commands train, evaluate and publish on
+# A family's own later versions (CHANGELOG.md): its observation changed, on the simulator of
+# LATEST_VERSION (ctr_oct_env.envs.base.OWN_VERSIONS). -v2 of the volume's Image id adds an
+# out-of-plane cue; a policy trained on it runs on it, one trained on -v1 or -v0 on -v1.
+OWN_VERSIONS: dict[str, tuple[int, ...]] = {"CTROCT3D-Image": (2,)}
+OWN_IDS: tuple[str, ...] = tuple(f"{f}-v{v}" for f, vs in OWN_VERSIONS.items() for v in vs)
 PLANE_IDS: tuple[str, ...] = (*ENV_IDS_V1, *ENV_IDS)  # every version of the 2-D ids, newest first
-VOLUME_IDS: tuple[str, ...] = (*ENV3D_IDS_V1, *ENV3D_IDS)
-LATEST_VERSION = 1  # the version every command trains, evaluates and publishes on by default
+VOLUME_IDS: tuple[str, ...] = (*OWN_IDS, *ENV3D_IDS_V1, *ENV3D_IDS)
 
 
 def family(env_id: str) -> str:
     """The id without its version (``CTROCT-Coords-v1`` → ``CTROCT-Coords``): the envs of one
-    family observe and act alike, so a policy of one version runs on the others."""
+    family act alike, and observe alike within :func:`latest`'s versions."""
     name, _, version = env_id.rpartition("-v")
     return name if version.isdigit() else env_id
 
 
 def latest(env_id: str) -> str:
-    """``env_id``'s family at :data:`LATEST_VERSION` (``CTROCT-Coords-v0`` → ``CTROCT-Coords-v1``):
-    the id a policy trained on any version is evaluated on by default."""
-    return f"{family(env_id)}-v{LATEST_VERSION}"
+    """The newest id a policy trained on ``env_id`` runs on: its family at :data:`LATEST_VERSION`
+    (``CTROCT-Coords-v0`` → ``CTROCT-Coords-v1``), or ``env_id`` itself when it is one of its
+    family's own later versions (:data:`OWN_VERSIONS`: another observation)."""
+    return env_id if env_id in OWN_IDS else f"{family(env_id)}-v{LATEST_VERSION}"
+
+
+def simulator_version(env_id: str) -> int:
+    """The version of ``env_id``'s simulator behaviour (an own later version: LATEST_VERSION)."""
+    return min(int(env_id.rpartition("-v")[2]), LATEST_VERSION)
+
+
+def at_version(env_id: str, version: int) -> str:
+    """The id with the simulator behaviour of ``version`` that observes as ``env_id`` does: its
+    family at ``version``, or ``env_id`` itself (one of :data:`OWN_IDS`, whose simulator is
+    :data:`LATEST_VERSION`'s) when ``version`` is LATEST_VERSION; refused otherwise."""
+    if env_id not in OWN_IDS:
+        return f"{family(env_id)}-v{version}"
+    if version != LATEST_VERSION:
+        raise ValueError(f"{env_id} observes what no -v{version} id does (its simulator is "
+                         f"-v{LATEST_VERSION}'s); run it at version {LATEST_VERSION}")
+    return env_id
+
+
+# each family at its newest version, the plane's then the volume's
+NEWEST_IDS: tuple[str, ...] = tuple(
+    f"{f}-v{max((LATEST_VERSION, *OWN_VERSIONS.get(f, ())))}"
+    for f in (family(i) for i in ENV_IDS + ENV3D_IDS)
+)
 
 
 def env_class(env_id: str) -> type:
@@ -61,9 +91,10 @@ def env_class(env_id: str) -> type:
 
 
 def register_envs() -> None:
-    """Register every id with Gymnasium (idempotent): each env at versions 0 to LATEST_VERSION."""
+    """Register every id with Gymnasium (idempotent): each env at versions 0 to LATEST_VERSION
+    and its family's own later versions."""
     for env_id, entry_point in {**_ENTRY_POINTS, **_ENTRY_POINTS_3D}.items():
-        for version in range(LATEST_VERSION + 1):
+        for version in (*range(LATEST_VERSION + 1), *OWN_VERSIONS.get(family(env_id), ())):
             name = env_id.replace("-v0", f"-v{version}")
             if name not in gym.registry:
                 gym.register(name, entry_point=entry_point,

@@ -570,7 +570,7 @@ def test_the_action_scaling_is_the_envs() -> None:
 
 
 BENCH_IDS = ["CTROCT-Coords-v1", "CTROCT-Goal-v1", "CTROCT-Image-v1", "CTROCT3D-Coords-v1",
-             "CTROCT3D-Goal-v1", "CTROCT3D-Image-v1"]
+             "CTROCT3D-Goal-v1", "CTROCT3D-Image-v1", "CTROCT3D-Image-v2"]
 
 
 @pytest.mark.parametrize("env_id", BENCH_IDS)
@@ -590,7 +590,8 @@ def test_the_bridges_observation_is_the_envs_of_the_same_tracker_outputs(env_id:
         for a, b in zip(leaves(obs), leaves(again), strict=True):
             assert np.array_equal(a, b)
         obs, *_ = env.step(env.action_space.sample())
-    assert set(bench_ids()) == {f"{i[:-1]}{v}" for i in BENCH_IDS for v in (0, 1)}
+    assert set(bench_ids()) == {f"{i[:-1]}{v}" for i in BENCH_IDS for v in (0, 1)} | {
+        "CTROCT3D-Image-v2"}
 
 
 def leaves(obs):

@@ -346,8 +346,8 @@ def test_a_c_scan_over_the_bridge_is_observed_as_in_the_env(name: str) -> None:
     from ctr_oct_env.bench.bridge import load_policy
     from ctr_oct_env.envs.base import versioned
 
-    env_id = "CTROCT3D-Image-v1"
-    config = versioned(EnvConfig.of_family(None, volume=True), 1)
+    env_id = "CTROCT3D-Image-v2"  # the version pixel3d observes (its out-of-plane cue)
+    config = versioned(EnvConfig.of_family(None, volume=True), 2)
     policy = _ImageProbe(3) if name == "probe" else load_policy(name, config)[0]
     ref = env_episode(env_id, policy, SEED)
     with SimBench(SimBenchConfig(env=config, frame_rate_hz=0, seed=SEED)) as b:

@@ -15,7 +15,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import ctr_oct_env
 from ctr_oct_env import ENV3D_IDS, ENV_IDS
 from ctr_oct_env.config import ConfigError
-from ctr_oct_env.registration import ENV3D_IDS_V1, MAX_EPISODE_STEPS, latest
+from ctr_oct_env.registration import MAX_EPISODE_STEPS, NEWEST_IDS, VOLUME_IDS
 from ctr_oct_env.tasks import LOST, OUT_OF_FIELD, REACHED, TASKS, is_failure
 
 CASES = [(env_id, task) for env_id in ENV_IDS for task in TASKS]
@@ -106,7 +106,7 @@ INFO_SCHEMA = {  # what every id's info reports, plane or volume (shape of the v
 }  # fmt: skip
 
 
-@pytest.mark.parametrize("env_id", [latest(i) for i in (*ENV_IDS, *ENV3D_IDS)])
+@pytest.mark.parametrize("env_id", NEWEST_IDS)
 def test_every_id_reports_one_info_schema(env_id: str) -> None:
     env = gym.make(env_id)
     _, first = env.reset(seed=2)
@@ -117,7 +117,7 @@ def test_every_id_reports_one_info_schema(env_id: str) -> None:
         assert np.array_equal(record["tip_px"], record["tip"][:2])
         assert np.array_equal(record["target_px"], record["target"][:2])
         assert record["out_of_plane_um"] == pytest.approx(record["tip"][2] * 1e6)
-    if env_id in ENV3D_IDS_V1:
+    if env_id in VOLUME_IDS:
         assert info["error_xyz_um"].shape == (3,)
     else:  # a plane's tracker and target lie in the B-scan
         assert info["tracked"][2] == 0.0 and info["target"][2] == 0.0

@@ -12,9 +12,11 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ctr_oct_env
 from ctr_oct_env.config import ConfigError
+from ctr_oct_env.registration import OWN_IDS
 from ctr_oct_env.tasks import LOST, OUT_OF_VOLUME, REACHED, is_failure
 
 IDS = ctr_oct_env.ENV3D_IDS
+WITH_OWN = (*IDS, *OWN_IDS)  # and the volume's own later versions (CTROCT3D-Image-v2)
 
 
 def rollout(env: gym.Env, seed: int, n: int) -> list[tuple]:
@@ -34,7 +36,7 @@ def _flat(obs) -> np.ndarray:
     return np.ravel(obs)
 
 
-@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("env_id", WITH_OWN)
 def test_checkers_pass(env_id: str) -> None:
     env = gym.make(env_id)
     with warnings.catch_warnings():
@@ -43,7 +45,7 @@ def test_checkers_pass(env_id: str) -> None:
         sb3_check_env(env.unwrapped, warn=True)
 
 
-@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("env_id", WITH_OWN)
 def test_same_seed_same_trajectory_and_image(env_id: str) -> None:
     a = rollout(gym.make(env_id), seed=5, n=30)
     b = rollout(gym.make(env_id), seed=5, n=30)
@@ -266,6 +268,36 @@ def test_image_observation_is_this_steps_stack_and_the_scan_maps() -> None:
     assert (obs[n].max() >= 200) == inside  # the target in the slices' frame when in it
 
 
+def test_v2_adds_the_out_of_plane_cue_to_the_v1_observation_of_the_same_episode() -> None:
+    from ctr_oct_env.envs.image3d import CUE_SCALE_UM
+
+    v1, v2 = gym.make("CTROCT3D-Image-v1"), gym.make("CTROCT3D-Image-v2")
+    assert v2.observation_space.shape == (v1.observation_space.shape[0] + 1, 64, 64)
+    rng = np.random.default_rng(0)
+    rows = []
+    for step in range(12):
+        if step == 0:
+            (o1, i1), (o2, i2) = v1.reset(seed=7), v2.reset(seed=7)
+        else:
+            a = rng.uniform(-1, 1, 3).astype(np.float32)
+            (o1, *_, i1), (o2, *_, i2) = v1.step(a), v2.step(a)
+        assert np.array_equal(o2[:-1], o1) and np.array_equal(i2["tip"], i1["tip"])
+        offsets = v2.unwrapped._last.measurement.offsets_m
+        offset_um = (i2["target"][2] - 0.5 * (offsets[0] + offsets[-1])) * 1e6
+        band = o2[-1]
+        assert (band == band[:, :1]).all()  # the same profile in every column
+        row = float(np.argmax(band[:, 0]))
+        assert row == pytest.approx(31.5 + 32 * np.tanh(offset_um / CUE_SCALE_UM), abs=0.5)
+        rows.append((offset_um, row))
+    offsets_um, bands = np.array(rows).T
+    assert np.all(np.sign(bands - 31.5)[np.abs(offsets_um) > 5] == np.sign(offsets_um)[
+        np.abs(offsets_um) > 5])  # deeper targets lower, shallower higher
+    with pytest.raises(ValueError, match="out_of_plane_cue=True: the cue is the volume's Image"):
+        gym.make("CTROCT3D-Coords-v1", config={"out_of_plane_cue": True})
+    with pytest.raises(ValueError, match=r"version=2: this id's versions are \[0, 1\]"):
+        ctr_oct_env.envs.coords3d.Coords3DEnv(version=2)
+
+
 def test_image_id_trains_with_an_sb3_cnn_policy() -> None:
     from stable_baselines3 import SAC
 
@@ -326,3 +358,22 @@ def test_the_volumes_protocols_test_only_their_axes(task: str) -> None:
     assert gym.make("CTROCT3D-Coords-v1").unwrapped.config.task.task == "xyz"
     with pytest.raises(ConfigError, match="Input should be"):
         gym.make("CTROCT3D-Coords-v1", task="q")
+
+
+def test_a_policy_runs_on_the_version_that_observes_as_its_training_id() -> None:
+    from ctr_oct_env.agents.evaluate import run_id
+    from ctr_oct_env.agents.loading import PolicySpec
+    from ctr_oct_env.registration import at_version, latest
+
+    assert latest("CTROCT3D-Image-v0") == "CTROCT3D-Image-v1"  # same observation, newest
+    assert latest("CTROCT3D-Image-v2") == "CTROCT3D-Image-v2"
+    assert at_version("CTROCT3D-Image-v2", 1) == "CTROCT3D-Image-v2"  # -v1's simulator
+    assert at_version("CTROCT3D-Image-v1", 0) == "CTROCT3D-Image-v0"
+    pixels = PolicySpec("pixels", "CTROCT3D-Image-v2", "agent")
+    assert run_id(pixels, None) == run_id(pixels, "CTROCT3D-Coords-v1") == "CTROCT3D-Image-v2"
+    old = PolicySpec("old", "CTROCT3D-Image-v0", "agent")
+    assert run_id(old, "CTROCT3D-Coords-v1") == "CTROCT3D-Image-v1"
+    coords = PolicySpec("coords", "CTROCT3D-Coords-v1", "agent")
+    assert run_id(coords, "CTROCT3D-Coords-v0") == "CTROCT3D-Coords-v0"
+    with pytest.raises(ValueError, match="CTROCT3D-Image-v2 observes what no -v0 id does"):
+        run_id(pixels, "CTROCT3D-Coords-v0")

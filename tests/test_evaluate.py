@@ -269,7 +269,7 @@ def test_the_volume_runs_every_option_of_the_command_line(capsys, tmp_path):
     out = capsys.readouterr().out
     assert "validation seeds 2000000-2000000" in out and "task x" in out
     assert "| servo3d-fast | CTROCT3D-Coords-v1 |" in out
-    assert "| pixel3d | CTROCT3D-Image-v1 |" in out
+    assert "| pixel3d | CTROCT3D-Image-v2 |" in out
     assert "### nominal" in out and "### randomized" not in out
     assert cli.main(["evaluate", "--env", "CTROCT-Coords-v1", "--task", "z"]) == 2
     assert "Input should be 'x', 'y' or 'xy' (got 'z')" in capsys.readouterr().err

@@ -11,7 +11,7 @@ from helpers import assert_same
 import ctr_oct_env  # noqa: F401
 from ctr_oct_env import ENV3D_IDS, ENV_IDS
 from ctr_oct_env.envs.vector import CTROCTVectorEnv
-from ctr_oct_env.registration import ENV3D_IDS_V1, ENV_IDS_V1
+from ctr_oct_env.registration import ENV3D_IDS_V1, ENV_IDS_V1, OWN_IDS
 
 CONFIGS = {
     "nominal": None,
@@ -61,7 +61,7 @@ def assert_native_equals_sync(env_id: str, config, n: int, steps: int, seed: int
 
 @pytest.mark.parametrize(("env_id", "config"), [("CTROCT3D-Coords-v0", None),
                                                ("CTROCT3D-Goal-v0", "randomized"),
-                                               ("CTROCT3D-Image-v0", "randomized"),
+                                               ("CTROCT3D-Image-v2", "randomized"),
                                                ("CTROCT3D-Coords-v1", "randomized")])
 def test_native_3d_vector_env_equals_single_envs_with_the_same_seeds(env_id, config) -> None:
     # 110 steps: every env truncates once (randomized: its reset builds a new simulator)
@@ -91,7 +91,7 @@ def test_native_3d_vector_env_ends_one_episode_on_a_solver_failure() -> None:
 
 
 def test_every_id_has_a_native_vector_env() -> None:
-    for env_id in ENV_IDS + ENV3D_IDS + ENV_IDS_V1 + ENV3D_IDS_V1:
+    for env_id in ENV_IDS + ENV3D_IDS + ENV_IDS_V1 + ENV3D_IDS_V1 + OWN_IDS:
         assert gym.spec(env_id).vector_entry_point is not None, env_id
 
 

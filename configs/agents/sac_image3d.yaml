@@ -1,11 +1,11 @@
-# The 3-D pixel agent on CTROCT3D-Image-v1 (docs/3d.md): SB3's SAC CnnPolicy with the small
+# The 3-D pixel agent on CTROCT3D-Image-v2 (docs/3d.md): SB3's SAC CnnPolicy with the small
 # CoordConv encoder of the 2-D pixel agent (SmallCNN), trained by DAgger (agents/distill.py)
 # from the shipped 3-D coordinate agent (sac3d, the teacher) under domain randomization (the
 # "randomized" preset), before any RL step: n_timesteps 0 (a CNN SAC from pixels costs ~0.4 s
 # per gradient step on this machine). The teacher reads the tracker's coordinates; the trained
 # agent reads pixels only.
-# ctr-oct train --algo sac --env CTROCT3D-Image-v1
-CTROCT3D-Image-v1:
+# ctr-oct train --algo sac --env CTROCT3D-Image-v2
+CTROCT3D-Image-v2:
   n_envs: 1
   n_timesteps: 0
   policy: CnnPolicy

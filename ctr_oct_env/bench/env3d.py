@@ -18,7 +18,9 @@ import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.bench.env import PROFILE_N, SUBPROC_N, _profile, _single, _vector
-from ctr_oct_env.registration import ENV3D_IDS_V1 as ENV3D_IDS  # the latest version
+from ctr_oct_env.registration import NEWEST_IDS, VOLUME_IDS
+
+ENV3D_IDS = tuple(i for i in NEWEST_IDS if i in VOLUME_IDS)  # each volume id at its newest
 
 REFERENCE = "CTROCT-Coords-v1"
 NATIVE_N = (4, PROFILE_N)

@@ -33,8 +33,8 @@ def describe(fig: dict) -> str:
 
 def publish(fig: dict) -> dict[str, str]:
     head = (f"{fig['episodes']} held-out episodes of the 3-D task per policy and condition, "
-            "each policy on the id it observes (`CTROCT3D-Coords-v1`, the pixel agent "
-            f"`CTROCT3D-Image-v1`; seeds from {HELD_OUT_SEED}, the same starts and targets for "
+            "each policy on the id it observes at the simulator of `CTROCT3D-Coords-v1` (the "
+            f"id column; seeds from {HELD_OUT_SEED}, the same starts and targets for "
             "every policy), ξ = the default tolerance, by `ctr-oct evaluate`'s protocol. "
             "Success: reached on the tracked error and the true 3-D error within ξ. Bench s: "
             "stage motion and C-scan acquisitions on the instrument. Brackets: 95 % bootstrap "

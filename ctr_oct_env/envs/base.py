@@ -238,6 +238,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
     observes_image: ClassVar[bool] = False  # the observation needs the image (a bench sends it)
     tolerance_task: ClassVar[bool] = False  # the id can draw and observe ξ per episode
     volume_family: ClassVar[bool] = False  # the id acquires C-scans (the CTROCT3D-* ids)
+    own_versions: ClassVar[tuple[int, ...]] = ()  # its versions past VERSIONS (OWN_VERSIONS)
 
     def __init__(self, config: ConfigLike = None, task: str | None = None,
                  render_mode: str | None = None, version: int = 0) -> None:
@@ -245,8 +246,14 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         if task is not None:
             cfg = cfg.replace(task=cfg.task.replace(task=task))
         self._check_render_mode(render_mode)
+        if version not in (*VERSIONS, *self.own_versions):
+            raise ValueError(f"version={version!r}: this id's versions are "
+                             f"{[*VERSIONS, *self.own_versions]}")  # fmt: skip
         self.version = version
         self.config = cfg = versioned(cfg, version)
+        if cfg.out_of_plane_cue and not self.own_versions:
+            raise ValueError("out_of_plane_cue=True: the cue is the volume's Image ids' "
+                             "(CTROCT3D-Image-v2); leave it unset here")  # fmt: skip
         self.render_mode = render_mode
         self.sim = Simulator(cfg.sim)
         self.volume = cfg.sim.volume is not None
@@ -376,21 +383,25 @@ class CTROCTEnv(MeasuredStep, gym.Env):
         return np.random.default_rng([self._render_seed, self.steps])
 
 
-VERSIONS = (0, 1)  # the env versions (CHANGELOG.md); the ids' -vN suffix
+VERSIONS = (0, 1)  # the versions of every id (CHANGELOG.md), the ids' -vN suffix
+OWN_VERSIONS = (2,)  # later versions of one family's observation (registration.OWN_VERSIONS)
 
 
 def versioned(config: Any, version: int) -> Any:
     """``config`` with the behaviour of env ``version``: 0 as it was; 1 ends only on what a
     bench can see (``task.true_tip_ends`` off) and, in a volume, finds the start's depth by a
-    search C-scan (``sim.volume.search_start``)."""
-    if version not in VERSIONS:
-        raise ValueError(f"version={version!r}: the env versions are {list(VERSIONS)}")
+    search C-scan (``sim.volume.search_start``); 2 (``CTROCT3D-Image`` only) is 1 with the
+    out-of-plane cue in the observation (``out_of_plane_cue``)."""
+    if version not in (*VERSIONS, *OWN_VERSIONS):
+        raise ValueError(f"version={version!r}: the env versions are "
+                         f"{[*VERSIONS, *OWN_VERSIONS]}")  # fmt: skip
     if version == 0:
         return config
     sim = config.sim
     if sim.volume is not None:
         sim = sim.replace(volume=sim.volume.replace(search_start=True))
-    return config.replace(task=config.task.replace(true_tip_ends=False), sim=sim)
+    config = config.replace(task=config.task.replace(true_tip_ends=False), sim=sim)
+    return config.replace(out_of_plane_cue=True) if version >= 2 else config
 
 
 def scaled_joints(config: EnvConfig, task: PositioningTask, sim: Simulator | None = None

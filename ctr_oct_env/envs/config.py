@@ -79,6 +79,10 @@ class EnvConfig(StrictModel):
         40.0, gt=0, le=150, description="tip motion at |a| = 1 when joints.step is unset, µm"
     )
     image_size_px: int = Field(64, ge=36, le=256, description="Image ids: side of each view, px")
+    out_of_plane_cue: bool = Field(
+        False, description="CTROCT3D-Image: observe the target's out-of-plane offset from the "
+        "scanned slab (on from -v2)"
+    )
     latency_frames: int = Field(
         0, ge=0, le=25, description="the agent sees the image and track of this many frames ago"
     )

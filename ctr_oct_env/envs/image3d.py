@@ -1,4 +1,5 @@
-"""``CTROCT3D-Image-v1``: 3-D positioning from the C-scan's slices and two scan maps (pixels)."""
+"""``CTROCT3D-Image-v2``: 3-D positioning from the C-scan's slices, two scan maps and an
+out-of-plane cue (pixels; ``-v1`` and ``-v0`` without the cue)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ from ctr_oct_env.simulator import Measurement
 from ctr_oct_env.tasks import Errors, PositioningTask
 
 SCAN_MARK = 128  # peak grey level of the scan's centre mark in the maps (the target's: 255)
+# tanh scale of the -v2 out-of-plane cue: ξ = 30 µm lies ~9 px of S = 64 off the middle row,
+# offsets past ~250 µm near the edge (a design choice, as FINE_ERROR_SCALE_UM of the Coords ids)
+CUE_SCALE_UM = 100.0
 
 
 @dataclass(frozen=True)
@@ -71,14 +75,29 @@ def scan_views(roi: tuple[int, int, int, int], offsets_m: np.ndarray, target: np
     return np.stack([window, plane, face])
 
 
+def out_of_plane_cue(offset_m: float, s: int) -> np.ndarray:
+    """The -v2 cue (1, s, s) uint8: the target's out-of-plane offset from the slab's centre
+    ``offset_m`` (m) as a horizontal band, a Gaussian row profile (σ = TARGET_MARK_SIGMA_PX,
+    peak 255) centred at row (s - 1) / 2 + (s / 2)·tanh(offset / CUE_SCALE_UM), the same in
+    every column: the middle row when the slab is centred on the target, lower when the target
+    lies deeper along the normal."""
+    row = (s - 1) / 2 + s / 2 * np.tanh(offset_m * 1e6 / CUE_SCALE_UM)
+    profile = np.exp(-((np.arange(s) - row) ** 2) / (2 * TARGET_MARK_SIGMA_PX**2))
+    return np.repeat(np.round(255.0 * profile).astype(np.uint8)[None, :, None], s, axis=2)
+
+
 def image3d_observation(m: Measurement | CScan, target: np.ndarray, shape: tuple[int, int],
-                        half_depth_m: float, s: int) -> np.ndarray:
-    """The ``CTROCT3D-Image-v1`` observation (n_slices + 3, s, s) uint8 of one iteration's
-    C-scan ``m`` (its stack, window and offsets)."""
+                        half_depth_m: float, s: int, cue: bool = False) -> np.ndarray:
+    """The ``CTROCT3D-Image`` observation (n_slices + 3, s, s) uint8 of one iteration's
+    C-scan ``m`` (its stack, window and offsets); with ``cue`` (-v2) one more channel,
+    :func:`out_of_plane_cue`."""
     slices = [cv2.resize(np.ascontiguousarray(k), (s, s), interpolation=cv2.INTER_AREA)
               for k in m.stack]
-    return np.concatenate([np.stack(slices), scan_views(m.roi, m.offsets_m, target, shape,
-                                                        half_depth_m, s)])
+    views = [np.stack(slices), scan_views(m.roi, m.offsets_m, target, shape, half_depth_m, s)]
+    if cue:
+        centre_m = 0.5 * (float(m.offsets_m[0]) + float(m.offsets_m[-1]))
+        views.append(out_of_plane_cue(float(target[2]) - centre_m, s))
+    return np.concatenate(views)
 
 
 class Image3DEnv(CTROCT3DEnv):
@@ -91,8 +110,9 @@ class Image3DEnv(CTROCT3DEnv):
     stack the step acquired, and ``bench_s`` is the Coords id's.
 
     ## Observation Space
-    ``Box(0, 255, (n_slices + 3, S, S), uint8)``, channel-first (SB3's ``CnnPolicy`` works as
-    is), S = ``image_size_px`` (64), n_slices = 3 by default:
+    ``Box(0, 255, (n_slices + 4, S, S), uint8)`` on ``-v2`` (``n_slices + 3`` on ``-v1`` and
+    ``-v0``), channel-first (SB3's ``CnnPolicy`` works as is), S = ``image_size_px`` (64),
+    n_slices = 3 by default:
 
     - channels 0 … n_slices − 1: the slices of this step's C-scan (the tracker's search window,
       113 × 65 px by default, clipped at the image edge), area-resampled to S × S; the fiber
@@ -105,15 +125,24 @@ class Image3DEnv(CTROCT3DEnv):
       down over ± ``volume_half_um``, with the target (x, z) and the centre of the slab the
       slices span (peak 128).
 
+    - channel n_slices + 3, on ``-v2`` only (``out_of_plane_cue``): the target's out-of-plane
+      offset from the centre of the slab the slices span, a horizontal band whose row is
+      (S − 1)/2 + (S/2)·tanh(offset / 100 µm) (:func:`out_of_plane_cue`). The en-face map
+      holds the same offset as the distance between two marks, which a small CNN did not
+      learn to read (docs/3d.md); the band puts it in one place, as the target's mark in the
+      window's frame does in the plane.
+
     The maps show where the instrument scanned, which follows the tracker: they carry its
     estimate as geometry, not as numbers.
     """
 
     observes_image = True
+    own_versions = (2,)  # -v2: the out-of-plane cue
 
     def _make_observation_space(self) -> gym.spaces.Box:
         n, s = self.sim.config.volume.n_slices, self.config.image_size_px
-        return gym.spaces.Box(0, 255, shape=(n + 3, s, s), dtype=np.uint8)
+        n_views = n + 3 + int(self.config.out_of_plane_cue)
+        return gym.spaces.Box(0, 255, shape=(n_views, s, s), dtype=np.uint8)
 
     def _observe(self, m: Measurement, errors: Errors) -> np.ndarray:
         return self.observe_tracker(self.task, self.config, m.tracked, self.target,
@@ -128,4 +157,5 @@ class Image3DEnv(CTROCT3DEnv):
         if image is None:
             raise ValueError("the volume's Image ids observe the C-scan: give it (a CScan)")
         return image3d_observation(image, target_px, (task.height_px, task.width_px),
-                                   config.task.volume_half_um * 1e-6, config.image_size_px)
+                                   config.task.volume_half_um * 1e-6, config.image_size_px,
+                                   cue=config.out_of_plane_cue)

@@ -266,6 +266,6 @@ class Goal3DVectorEnv(CTROCTVectorEnv):
 
 
 class Image3DVectorEnv(CTROCTVectorEnv):
-    """``CTROCT3D-Image-v1`` × N (see :class:`~ctr_oct_env.envs.image3d.Image3DEnv`)."""
+    """``CTROCT3D-Image-v*`` × N (see :class:`~ctr_oct_env.envs.image3d.Image3DEnv`)."""
 
     env_class = Image3DEnv

@@ -1,4 +1,4 @@
-CTROCT3D-Image-v0:
+CTROCT3D-Image-v2:
   batch_size: 128
   buffer_size: 1000
   env_kwargs:
@@ -30,6 +30,8 @@ ctr_oct:
     teacher: sac3d
   eval_episodes: 30
   eval_freq: 10000
+  finish: null
   pretrain: null
-  seed: 1
+  residual: null
+  seed: 2
   vec_env: dummy
