@@ -36,7 +36,7 @@ ENV_IDS_V1: tuple[str, ...] = tuple(i.replace("-v0", "-v1") for i in ENV_IDS)
 ENV3D_IDS_V1: tuple[str, ...] = tuple(i.replace("-v0", "-v1") for i in ENV3D_IDS)
 LATEST_VERSION = 1  # the newest version of every id: what commands train, evaluate and publish on
 # A family's own later versions (CHANGELOG.md): its observation changed, on the simulator of
-# LATEST_VERSION (ctr_oct_env.envs.base.OWN_VERSIONS). -v2 of the volume's Image id adds an
+# LATEST_VERSION (its env class's own_versions). -v2 of the volume's Image id adds an
 # out-of-plane cue; a policy trained on it runs on it, one trained on -v1 or -v0 on -v1.
 OWN_VERSIONS: dict[str, tuple[int, ...]] = {"CTROCT3D-Image": (2,)}
 OWN_IDS: tuple[str, ...] = tuple(f"{f}-v{v}" for f, vs in OWN_VERSIONS.items() for v in vs)

@@ -377,3 +377,10 @@ def test_a_policy_runs_on_the_version_that_observes_as_its_training_id() -> None
     assert run_id(coords, "CTROCT3D-Coords-v0") == "CTROCT3D-Coords-v0"
     with pytest.raises(ValueError, match="CTROCT3D-Image-v2 observes what no -v0 id does"):
         run_id(pixels, "CTROCT3D-Coords-v0")
+
+
+def test_each_env_class_declares_its_familys_own_versions() -> None:
+    from ctr_oct_env.registration import OWN_VERSIONS, env_class, family
+
+    for env_id in (*ctr_oct_env.ENV_IDS, *IDS):
+        assert env_class(env_id).own_versions == OWN_VERSIONS.get(family(env_id), ()), env_id

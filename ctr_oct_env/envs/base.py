@@ -29,6 +29,7 @@ from ctr_oct_env.joints import JointSet, tip_jacobian
 from ctr_oct_env.kinematics import KinematicsError
 from ctr_oct_env.oct.imager import Episode
 from ctr_oct_env.randomization import randomized_sim_config
+from ctr_oct_env.registration import OWN_VERSIONS
 from ctr_oct_env.simulator import Measurement, Simulator
 from ctr_oct_env.tasks import Errors, NoStartFound, PositioningTask, is_failure, solver_failure
 
@@ -238,7 +239,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
     observes_image: ClassVar[bool] = False  # the observation needs the image (a bench sends it)
     tolerance_task: ClassVar[bool] = False  # the id can draw and observe ξ per episode
     volume_family: ClassVar[bool] = False  # the id acquires C-scans (the CTROCT3D-* ids)
-    own_versions: ClassVar[tuple[int, ...]] = ()  # its versions past VERSIONS (OWN_VERSIONS)
+    own_versions: ClassVar[tuple[int, ...]] = ()  # its family's registration.OWN_VERSIONS
 
     def __init__(self, config: ConfigLike = None, task: str | None = None,
                  render_mode: str | None = None, version: int = 0) -> None:
@@ -384,7 +385,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
 
 
 VERSIONS = (0, 1)  # the versions of every id (CHANGELOG.md), the ids' -vN suffix
-OWN_VERSIONS = (2,)  # later versions of one family's observation (registration.OWN_VERSIONS)
+LATER = tuple(sorted({v for vs in OWN_VERSIONS.values() for v in vs}))  # one family's own
 
 
 def versioned(config: Any, version: int) -> Any:
@@ -392,9 +393,9 @@ def versioned(config: Any, version: int) -> Any:
     bench can see (``task.true_tip_ends`` off) and, in a volume, finds the start's depth by a
     search C-scan (``sim.volume.search_start``); 2 (``CTROCT3D-Image`` only) is 1 with the
     out-of-plane cue in the observation (``out_of_plane_cue``)."""
-    if version not in (*VERSIONS, *OWN_VERSIONS):
+    if version not in (*VERSIONS, *LATER):
         raise ValueError(f"version={version!r}: the env versions are "
-                         f"{[*VERSIONS, *OWN_VERSIONS]}")  # fmt: skip
+                         f"{[*VERSIONS, *LATER]}")  # fmt: skip
     if version == 0:
         return config
     sim = config.sim
