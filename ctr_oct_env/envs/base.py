@@ -252,7 +252,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
                              f"{[*VERSIONS, *self.own_versions]}")  # fmt: skip
         self.version = version
         self.config = cfg = versioned(cfg, version)
-        if cfg.out_of_plane_cue and not self.own_versions:
+        if cfg.out_of_plane_cue and CUE_VERSION not in self.own_versions:
             raise ValueError("out_of_plane_cue=True: the cue is the volume's Image ids' "
                              "(CTROCT3D-Image-v2); leave it unset here")  # fmt: skip
         self.render_mode = render_mode
@@ -386,6 +386,7 @@ class CTROCTEnv(MeasuredStep, gym.Env):
 
 VERSIONS = (0, 1)  # the versions of every id (CHANGELOG.md), the ids' -vN suffix
 LATER = tuple(sorted({v for vs in OWN_VERSIONS.values() for v in vs}))  # one family's own
+CUE_VERSION = 2  # the version that observes the out-of-plane cue (CTROCT3D-Image's own)
 
 
 def versioned(config: Any, version: int) -> Any:
@@ -402,7 +403,7 @@ def versioned(config: Any, version: int) -> Any:
     if sim.volume is not None:
         sim = sim.replace(volume=sim.volume.replace(search_start=True))
     config = config.replace(task=config.task.replace(true_tip_ends=False), sim=sim)
-    return config.replace(out_of_plane_cue=True) if version >= 2 else config
+    return config.replace(out_of_plane_cue=True) if version >= CUE_VERSION else config
 
 
 def scaled_joints(config: EnvConfig, task: PositioningTask, sim: Simulator | None = None

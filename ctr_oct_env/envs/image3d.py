@@ -44,6 +44,11 @@ def _cell(value: float, lo: float, hi: float, s: int) -> float:
     return (value - lo) / (hi - lo) * s - 0.5
 
 
+def slab_centre_m(offsets_m: np.ndarray) -> float:
+    """The out-of-plane centre (m) of the slab a C-scan's slices span (their ``offsets_m``)."""
+    return 0.5 * (float(offsets_m[0]) + float(offsets_m[-1]))
+
+
 def scan_views(roi: tuple[int, int, int, int], offsets_m: np.ndarray, target: np.ndarray,
                shape: tuple[int, int], half_depth_m: float, s: int) -> np.ndarray:
     """The three geometry channels (3, s, s) uint8 of one acquisition (``target`` is
@@ -58,7 +63,7 @@ def scan_views(roi: tuple[int, int, int, int], offsets_m: np.ndarray, target: np
     x0, y0, x1, y1 = roi
     tx, ty, tz = (float(v) for v in target)
     cx, cy = 0.5 * (x0 + x1 - 1), 0.5 * (y0 + y1 - 1)
-    cz = 0.5 * (float(offsets_m[0]) + float(offsets_m[-1]))
+    cz = slab_centre_m(offsets_m)
 
     def x_map(x: float) -> float:
         return _cell(x, -0.5, width - 0.5, s)
@@ -95,8 +100,7 @@ def image3d_observation(m: Measurement | CScan, target: np.ndarray, shape: tuple
               for k in m.stack]
     views = [np.stack(slices), scan_views(m.roi, m.offsets_m, target, shape, half_depth_m, s)]
     if cue:
-        centre_m = 0.5 * (float(m.offsets_m[0]) + float(m.offsets_m[-1]))
-        views.append(out_of_plane_cue(float(target[2]) - centre_m, s))
+        views.append(out_of_plane_cue(float(target[2]) - slab_centre_m(m.offsets_m), s))
     return np.concatenate(views)
 
 
