@@ -1,10 +1,13 @@
 """DAgger: a pixel policy trained to act as a coordinate teacher does (Ross et al., AISTATS 2011).
 
-The 3-D pixel agent (``CTROCT3D-Image-v2``) learns from pixels by imitation rather than by RL
-from scratch (a CNN SAC from pixels costs ~0.4 s per gradient step on this machine's CPU). The
-teacher is a shipped coordinate agent (``sac3d``, which reads the tracker's numbers); its
-observation at each step is rebuilt from the step's public ``info`` (the tracked tip, the target,
-the tracked error and the NCC score: what ``CTROCT3D-Coords-v1`` observes at the same state).
+The pixel agents (``CTROCT-Image-v1``, ``CTROCT3D-Image-v2``) learn from pixels by imitation
+rather than by RL from scratch (a CNN SAC from pixels costs ~0.4 s per gradient step on this
+machine's CPU). The teacher is a shipped coordinate agent (``finish`` in a plane, ``sac3d`` in a
+volume, which read the tracker's numbers); its observation at each step is rebuilt from the
+step's public ``info`` (the tracked tip, the target, the tracked error and the NCC score: what
+the family's Coords id observes at the same state). A teacher with memory (the finisher fits a
+Jacobian to the moves it saw) is told each episode's start and, when the student drives, the
+action the env executed instead of its own (its ``executed`` method).
 
 Round 0 rolls the teacher and records (pixels, teacher action); every later round rolls the
 student (the pixel policy) and records the teacher's action on the states the student visits;
@@ -21,13 +24,20 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ctr_oct_env.envs.coords import coords_observation
 from ctr_oct_env.envs.coords3d import coords3d_observation
 
 
 def teacher_observation(env: gym.Env, info: dict[str, Any]) -> np.ndarray:
-    """The ``CTROCT3D-Coords-v1`` observation of the state ``info`` reports."""
-    return coords3d_observation(env.unwrapped.task, info["tracked"], info["target"],
-                                info["tracked_error_xyz_um"], info["score"])
+    """The family's Coords observation (``CTROCT-Coords-v1``, ``CTROCT3D-Coords-v1``) of the
+    state ``info`` reports."""
+    task = env.unwrapped.task
+    if env.unwrapped.volume:
+        return coords3d_observation(task, info["tracked"], info["target"],
+                                    info["tracked_error_xyz_um"], info["score"])
+    tracked, target = np.asarray(info["tracked_px"]), np.asarray(info["target_px"])
+    return coords_observation(task, tracked, target, task.error_um(tracked, target),
+                              info["score"]).astype(np.float32)
 
 
 def collect(env: gym.Env, teacher: Any, student: Any | None, samples: int, seed: int
@@ -39,12 +49,16 @@ def collect(env: gym.Env, teacher: Any, student: Any | None, samples: int, seed:
     while len(obs_list) < samples:
         obs, info = env.reset(seed=seed + episodes)
         episodes += 1
-        done = False
+        done, start = False, True
         while not done and len(obs_list) < samples:
-            label, _ = teacher.predict(teacher_observation(env, info), deterministic=True)
+            label, _ = teacher.predict(teacher_observation(env, info),
+                                       episode_start=np.array([start]), deterministic=True)
+            start = False
             obs_list.append(obs)
             actions.append(np.asarray(label, dtype=np.float32))
             act = label if student is None else student.predict(obs, deterministic=True)[0]
+            if student is not None and hasattr(teacher, "executed"):
+                teacher.executed(act)
             obs, _, terminated, truncated, info = env.step(act)
             done = terminated or truncated
         successes += bool(done and info["is_success"])

@@ -104,6 +104,14 @@ class JacobianFinish:
             out[i] = self._act(i, row, bool(starts[i]), deterministic)
         return (out[0] if single else out), None
 
+    def executed(self, action: np.ndarray, row: int = 0) -> None:
+        """The env executed ``action`` on ``row`` in place of this controller's last output (a
+        DAgger student drove, agents.distill): the next Jacobian fit sees the move made."""
+        mem = self._row(row)
+        if mem["last"] is not None:
+            a = np.clip(np.asarray(action, np.float64).reshape(-1), -1.0, 1.0)
+            mem["last"] = (a, mem["last"][1])
+
     def _act(self, i: int, obs: np.ndarray, start: bool, deterministic: bool) -> np.ndarray:
         mem = self._row(i)
         e = obs[4:6].astype(np.float64) * self.half_um  # the tracked error, µm

@@ -463,7 +463,8 @@ def _pretrain(model: Any, venv: Any, cfg: TrainConfig) -> dict[str, float]:
 
 def _distill(model: Any, cfg: TrainConfig) -> dict[str, Any]:
     """DAgger from ``cfg.distill["teacher"]`` (a shipped model name or a model path) on one env
-    of the run's id and env_kwargs (agents.distill), before any RL step."""
+    of the run's id and env_kwargs (agents.distill), before any RL step; the teacher is built on
+    the run's env config (so that a finisher's ξ is the run's task's)."""
     import gymnasium as gym
 
     from ctr_oct_env.agents.distill import distill
@@ -472,7 +473,7 @@ def _distill(model: Any, cfg: TrainConfig) -> dict[str, Any]:
     opts = dict(cfg.distill or {})
     teacher_name = str(opts.pop("teacher"))
     env = gym.make(cfg.env_id, **cfg.env_kwargs)
-    teacher, _ = load_policy(teacher_name)
+    teacher, _ = load_policy(teacher_name, config=cfg.env_kwargs.get("config"))
     return {"teacher": teacher_name, **distill(model, env, teacher, seed=cfg.seed, **opts)}
 
 

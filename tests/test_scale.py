@@ -282,7 +282,9 @@ def test_spec_errors_name_the_bad_value(tmp_path) -> None:
     spec = benchmark.load_spec("default")
     assert [a.name for a in spec.agents] == ["ppo", "sac"] and spec.seeds == [0, 1, 2, 3, 4]
     assert spec.servos == ["servo", "servo-tuned"] and spec.tasks == ["xy"]
-    assert [a.name for a in benchmark.load_spec("pixels").agents] == ["ppo", "sac", "pixel"]
+    pixels = benchmark.load_spec("pixels")
+    assert [(a.name, a.algo) for a in pixels.agents] == [("pixel", "sac")]
+    assert pixels.tolerance_um == 10
     assert len(benchmark.runs(spec)) == 10
     for bad, message in [
         ({"agents": [{"algo": "a2c"}]}, "unknown algo 'a2c'"),

@@ -1,13 +1,16 @@
-# ctr-oct benchmark --spec pixels: the default spec plus the pixel agent (PPO with the small
-# CoordConv CNN on CTROCT-Image-v1, encoder pretraining included), 5 seeds each, task xy.
+# ctr-oct benchmark --spec pixels: the pixel agent at the paper's precision, ξ = 10 µm (issue 23):
+# the shipped recipe (configs/agents/sac_image.yaml: a SmallCNN SAC actor trained by DAgger from
+# the shipped coordinate agent with its Jacobian finisher, under domain randomization, on
+# CTROCT-Image-v1), 5 training seeds, task xy; every run's model on 100 held-out episodes per
+# condition at ξ = 10 µm, beside the paper's servo and the tuned servo at ξ = 10 µm. The
+# coordinate agents at this ξ are the precision spec's.
 name: pixels
-description: PPO and SAC on CTROCT-Coords-v1 and PPO on CTROCT-Image-v1, 5 seeds each, task xy
+description: The pixel agent (DAgger from the coordinate agent with its finisher) on CTROCT-Image-v1 at ξ = 10 µm, 5 seeds, task xy
 agents:
-  - {name: ppo, algo: ppo, env: CTROCT-Coords-v1}
-  - {name: sac, algo: sac, env: CTROCT-Coords-v1}
-  - {name: pixel, algo: ppo, env: CTROCT-Image-v1}
+  - {name: pixel, algo: sac, env: CTROCT-Image-v1}
 seeds: [0, 1, 2, 3, 4]
 tasks: [xy]
 episodes: 100
 conditions: [nominal, randomized]
 servos: [servo, servo-tuned]
+tolerance_um: 10
