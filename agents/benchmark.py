@@ -1,10 +1,10 @@
 """``ctr-oct benchmark``: every (agent, env, task, seed) of a spec trained and evaluated on Ray.
 
 A spec (YAML; shipped: ``configs/benchmarks/default.yaml`` = PPO and SAC on Coords, 5 seeds,
-task xy; ``configs/benchmarks/pixels.yaml`` adds the pixel agent) lists the agents (algorithm,
-env id, optional config and timesteps), the training seeds, the tasks, the held-out episodes per
-run, the conditions and the servos to compare with. Each run is one Ray task that calls the
-training code of ``ctr-oct train`` (:func:`ctr_oct_env.agents.train.train`) and then the
+task xy; ``configs/benchmarks/pixels.yaml``: the pixel agent at ξ = 10 µm) lists the agents
+(algorithm, env id, optional config and timesteps), the training seeds, the tasks, the held-out
+episodes per run, the conditions and the servos to compare with. Each run is one Ray task that
+calls the training code of ``ctr-oct train`` (:func:`ctr_oct_env.agents.train.train`) and then the
 held-out protocol of ``ctr-oct evaluate`` (:func:`ctr_oct_env.agents.evaluate.evaluate`, seeds
 1 000 000, ...) on the run's best model; the servos are evaluated once per task on the same
 seeds. The runs are aggregated across seeds with rliable (:mod:`ctr_oct_env.agents.across_runs`).

@@ -409,14 +409,17 @@ def _agents_table(specs: Sequence[PolicySpec]) -> str:
             continue
         m = s.meta or {}
         pretrain = (m.get("config") or {}).get("pretrain")
+        distill = m.get("distill") or {}
+        steps = f"{m['timesteps']:,}" if isinstance(m.get("timesteps"), int) else "?"
         rows.append(
             [
                 s.name,
                 f"{str(m.get('algo', '?')).upper()}, `{s.env_id}`",
                 str(m.get("seed", "?")),
-                f"{m.get('timesteps', '?'):,}" if isinstance(m.get("timesteps"), int) else "?",
+                steps + (f" + DAgger {distill['samples']:,} samples" if distill else ""),
                 f"{m.get('wall_clock_s', '?')} s"
-                + (" (with encoder pretraining)" if pretrain else ""),
+                + (" (with encoder pretraining)" if pretrain else "")
+                + (" (this run; it resumed an earlier one)" if m.get("resumed_from") else ""),
                 _first_good_evaluation(m),
                 str(m.get("n_envs", "?")) + f" ({m.get('vec_env', '?')})",
                 str(m.get("exported", "model.zip")),

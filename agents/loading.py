@@ -34,7 +34,7 @@ from ctr_oct_env.registration import family
 MODELS_DIR = Path(ctr_oct_env.__file__).resolve().parent / "models"
 # Every shipped model, plane and volume: its name → its folder under models/ (meta.json there
 # names the id it observes, see observes_volume).
-SHIPPED: dict[str, str] = {"ppo": "ppo_coords", "sac": "sac_coords", "pixel": "ppo_image",
+SHIPPED: dict[str, str] = {"ppo": "ppo_coords", "sac": "sac_coords", "pixel": "sac_image",
                            "tolerance": "ppo_coords_tolerance", "finish": "ppo_coords_finish",
                            "residual": "ppo_coords_residual", "sac3d": "sac_coords3d",
                            "ppo3d": "ppo_coords3d", "pixel3d": "sac_image3d"}  # fmt: skip

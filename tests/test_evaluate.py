@@ -288,7 +288,7 @@ def test_bootstrap_intervals_bracket_the_estimate():
     assert curve[0] == pytest.approx(0.0) and curve[-1] == pytest.approx(2 / 3)
 
 
-@pytest.mark.parametrize(("name", "folder"), [("pixel", "ppo_image"), ("sac3d", "sac_coords3d")])
+@pytest.mark.parametrize(("name", "folder"), [("pixel", "sac_image"), ("sac3d", "sac_coords3d")])
 def test_claim_from_a_run_exports_into_the_shipped_folder(name, folder, monkeypatch, tmp_path):
     from ctr_oct_env.agents import export, loading
 
@@ -327,3 +327,17 @@ def test_the_seed_splits_are_disjoint_and_validation_is_not_publishable(capsys, 
     argv = ["evaluate", "--split", "validation", "--publish", "--out", str(tmp_path / "p")]
     assert cli.main(argv) == 2
     assert "measured on the test split" in capsys.readouterr().err
+
+
+def test_the_agents_table_says_how_a_distilled_agent_was_trained() -> None:
+    """A DAgger agent (no RL step) shows its samples and that its run resumed another; the
+    wall-clock of one run of a chain is not the chain's."""
+    from ctr_oct_env.agents.loading import PolicySpec
+
+    meta = {"algo": "sac", "seed": 2, "timesteps": 0, "wall_clock_s": 940.0, "n_envs": 1,
+            "vec_env": "dummy", "distill": {"samples": 30000}, "resumed_from": "runs/a/model.zip"}
+    row = ev._agents_table([PolicySpec("pixel", "CTROCT-Image-v1", "agent", None, meta)])
+    assert "| 0 + DAgger 30,000 samples | 940.0 s (this run; it resumed an earlier one) |" in row
+    plain = ev._agents_table([PolicySpec("ppo", "CTROCT-Coords-v1", "agent", None,
+                                         {**meta, "distill": None, "resumed_from": None})])
+    assert "| 0 | 940.0 s |" in plain

@@ -1,6 +1,8 @@
-# PPO from pixels on CTROCT-Image-v1, task "xy" (rl-baselines3-zoo format), trained under domain
-# randomization (the "randomized" preset: robot, stages, probe, sample preset and the image's
-# appearance, issue 11), so that it transfers across samples and instruments.
+# PPO from pixels on CTROCT-Image-v1, task "xy" (rl-baselines3-zoo format): the earlier pixel
+# agent's recipe, not shipped since the DAgger one (sac_image.yaml, docs/agents.md) lands at
+# ξ = 10 µm. Trained under domain randomization (the "randomized" preset: robot, stages, probe,
+# sample preset and the image's appearance, issue 11), so that it transfers across samples and
+# instruments.
 # A small CoordConv CNN (SmallCNNPolicy = CnnPolicy with ctr_oct_env.agents.policies.SmallCNN)
 # keeps the zip under 1 MB; ctr-oct train first fits its convolutions to the true tip and target
 # positions (ctr_oct.pretrain, ground truth in training only), then PPO trains end to end.
