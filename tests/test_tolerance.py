@@ -76,11 +76,35 @@ def test_a_tolerance_agent_is_evaluated_on_the_env_that_observes_its_tolerance(t
     assert set(result["summary"]["nominal"]) == {spec.name, "servo"}
 
 
-def test_the_tolerance_bench_needs_the_precision_runs(tmp_path) -> None:
+def test_the_tolerance_bench_needs_every_specs_runs(tmp_path) -> None:
     from ctr_oct_env.bench import tolerance
 
-    with pytest.raises(FileNotFoundError, match="ctr-oct benchmark --spec precision"):
-        tolerance.measure(quick=True, runs=tmp_path)
+    _record(tmp_path / "precision", "ppo_coords_xy_s0", "ppo")
+    with pytest.raises(FileNotFoundError, match="ctr-oct benchmark --spec pixels"):
+        tolerance.measure(quick=True, runs={"precision": tmp_path / "precision",
+                                            "pixels": tmp_path / "pixels"})
+
+
+def _record(folder: Path, run_id: str, agent: str) -> None:
+    import json
+
+    (folder / "runs" / run_id).mkdir(parents=True)
+    record = {"agent": agent, "task": "xy", "status": "done", "model": "best_model.zip"}
+    (folder / "runs" / run_id / "run.json").write_text(json.dumps(record))
+
+
+def test_the_tolerance_bench_runs_each_agent_on_its_specs_env_id(tmp_path) -> None:
+    from ctr_oct_env.bench.tolerance import _models
+
+    _record(tmp_path / "precision", "ppo_coords_xy_s0", "ppo")
+    _record(tmp_path / "precision", "ppo_coords_xy_s1", "ppo")
+    _record(tmp_path / "pixels", "pixel_image_xy_s0", "pixel")
+    models = _models({"precision": tmp_path / "precision", "pixels": tmp_path / "pixels"})
+    assert {a: (env, len(paths)) for a, (env, paths) in models.items()} == {
+        "ppo": ("CTROCT-Coords-v1", 2), "pixel": ("CTROCT-Image-v1", 1)}
+    _record(tmp_path / "pixels", "sac_image_xy_s0", "sac")
+    with pytest.raises(ValueError, match="agent 'sac' is not in the pixels spec"):
+        _models({"pixels": tmp_path / "pixels"})
 
 
 @pytest.mark.slow
@@ -98,7 +122,7 @@ def test_the_tolerance_bench_runs_every_policy_at_every_tolerance(tmp_path) -> N
     train(cfg, run, progress_bar=False)
     record = {"agent": "tolerance", "task": "xy", "status": "done", "model": "model.zip"}
     (run / "run.json").write_text(json.dumps(record))
-    fig = tolerance.measure(quick=True, runs=tmp_path)
+    fig = tolerance.measure(quick=True, runs={"precision": tmp_path})
     assert list(fig["conditions"]) == ["nominal", "randomized"]
     for policies in fig["conditions"].values():
         assert set(policies) == {"servo", "servo-tuned", "tolerance"}
