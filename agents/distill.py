@@ -12,8 +12,10 @@ action the env executed instead of its own (its ``executed`` method).
 Round 0 rolls the teacher and records (pixels, teacher action); every later round rolls the
 student (the pixel policy) and records the teacher's action on the states the student visits;
 after each round the student's actor is fitted to all pairs so far (mean squared error of its
-deterministic action). The trained agent acts on pixels only: the teacher is used in training.
-The episodes' seeds are the training seeds ``seed + k``; held-out seeds are never touched.
+deterministic action), or to the latest ``window`` rounds' (the actor stays warm across rounds,
+so that a long run's fit costs linear, not quadratic, time in its rounds). The trained agent
+acts on pixels only: the teacher is used in training. Round r's episodes are seeded
+``seed + r * stride + k``, stride = 50,000 / rounds: training seeds, never another split's.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import numpy as np
 
 from ctr_oct_env.envs.coords import coords_observation
 from ctr_oct_env.envs.coords3d import coords3d_observation
+from ctr_oct_env.seeds import EVAL_CALLBACK_SEED_OFFSET as TRAINING_SEED_END
 
 
 def teacher_observation(env: gym.Env, info: dict[str, Any]) -> np.ndarray:
@@ -91,19 +94,28 @@ def fit_actor(model: Any, obs: np.ndarray, actions: np.ndarray, epochs: int, lr:
 
 
 def distill(model: Any, env: gym.Env, teacher: Any, rounds: int = 4, samples: int = 8000,
-            epochs: int = 5, lr: float = 1e-3, batch_size: int = 128, seed: int = 0
-            ) -> dict[str, Any]:
-    """DAgger (see the module docstring): ``rounds`` rounds of ``samples`` pairs each."""
-    if rounds < 1 or samples < 1 or epochs < 1:
-        raise ValueError(f"rounds, samples and epochs must be >= 1, got {rounds}, {samples}, "
-                         f"{epochs}")
+            epochs: int = 5, lr: float = 1e-3, batch_size: int = 128, seed: int = 0,
+            window: int | None = None) -> dict[str, Any]:
+    """DAgger (see the module docstring): ``rounds`` rounds of ``samples`` pairs each, each fit
+    over the latest ``window`` rounds' pairs (None: all)."""
+    if rounds < 1 or samples < 1 or epochs < 1 or (window is not None and window < 1):
+        raise ValueError(f"rounds, samples, epochs and window must be >= 1, got {rounds}, "
+                         f"{samples}, {epochs}, {window}")
+    stride = TRAINING_SEED_END // rounds  # 10,000 for 5 rounds
     t0 = time.perf_counter()
     xs, ys, log = [], [], []
     for r in range(rounds):
-        x, y, stats = collect(env, teacher, model if r else None, samples, seed + r * 10_000)
+        first = seed + r * stride
+        x, y, stats = collect(env, teacher, model if r else None, samples, first)
+        last = first + int(stats["episodes"]) - 1
+        if stats["episodes"] > stride or last >= TRAINING_SEED_END:
+            raise ValueError(f"DAgger round {r} used seeds {first}-{last}: beyond its stride "
+                             f"{stride} or the training seeds (< {TRAINING_SEED_END}); use "
+                             "fewer rounds or samples")  # fmt: skip
         xs.append(x)
         ys.append(y)
-        mse = fit_actor(model, np.concatenate(xs), np.concatenate(ys), epochs, lr, batch_size,
-                        seed + r)
+        recent = slice(-window, None) if window else slice(None)
+        mse = fit_actor(model, np.concatenate(xs[recent]), np.concatenate(ys[recent]), epochs,
+                        lr, batch_size, seed + r)
         log.append({"round": r, "driver": "student" if r else "teacher", **stats, "mse": mse})
     return {"rounds": log, "samples": rounds * samples, "wall_clock_s": time.perf_counter() - t0}

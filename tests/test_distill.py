@@ -81,8 +81,31 @@ def test_distill_runs_its_rounds_and_refuses_bad_settings() -> None:
     log = distill(model, env, Scripted(), rounds=2, samples=16, epochs=1, seed=3)
     assert [r["driver"] for r in log["rounds"]] == ["teacher", "student"]
     assert log["samples"] == 32
-    with pytest.raises(ValueError, match="rounds, samples and epochs must be >= 1, got 0"):
+    with pytest.raises(ValueError, match="rounds, samples, epochs and window must be >= 1, got 0"):
         distill(model, env, Scripted(), rounds=0)
+
+
+def test_a_windowed_fit_sees_the_latest_rounds_on_training_seeds_only(monkeypatch) -> None:
+    from ctr_oct_env.agents import distill as dagger
+
+    model, env = _student()
+    seeds, fitted = [], []
+    real_collect = dagger.collect
+
+    def spy_collect(env, teacher, student, samples, seed):
+        seeds.append(seed)
+        return real_collect(env, teacher, student, samples, seed)
+
+    monkeypatch.setattr(dagger, "collect", spy_collect)
+    monkeypatch.setattr(dagger, "fit_actor", lambda m, obs, *a: fitted.append(len(obs)) or 0.0)
+    dagger.distill(model, env, Scripted(), rounds=4, samples=8, epochs=1, seed=3, window=2)
+    assert fitted == [8, 16, 16, 16] and seeds == [3, 12_503, 25_003, 37_503]
+    fitted.clear()
+    dagger.distill(model, env, Scripted(), rounds=3, samples=8, epochs=1)
+    assert fitted == [8, 16, 24]  # no window: DAgger's aggregate
+    monkeypatch.setattr(dagger, "collect", lambda *a: (*real_collect(*a)[:2], {"episodes": 30.0}))
+    with pytest.raises(ValueError, match="seeds 0-29: beyond its stride 25"):
+        dagger.distill(model, env, Scripted(), rounds=2_000, samples=4, epochs=1)
 
 
 def test_a_teacher_with_memory_hears_of_starts_and_of_the_moves_the_student_made() -> None:
