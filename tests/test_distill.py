@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -165,3 +167,16 @@ def test_the_plane_pixel_recipe_distills_from_the_finisher_at_its_own_tolerance(
     assert seen == [(10.0, True)]
     rounds = json.loads((tmp_path / "meta.json").read_text())["distill"]["rounds"]
     assert [r["driver"] for r in rounds] == ["teacher", "student"]
+
+
+def test_the_windowed_candidate_differs_from_the_shipped_pixel_recipe_in_its_schedule_only(
+        ) -> None:
+    """configs/agents/sac_image_window.yaml: sac_image.yaml with ten rounds fitted over the
+    latest five, so that a comparison of the two measures the DAgger schedule alone."""
+    from ctr_oct_env.agents.config import load_config
+
+    root = Path(__file__).resolve().parents[1] / "configs" / "agents"
+    shipped = load_config("sac", "CTROCT-Image-v1").to_dict()
+    candidate = load_config("sac", "CTROCT-Image-v1", root / "sac_image_window.yaml").to_dict()
+    assert candidate.pop("distill") == {**shipped.pop("distill"), "rounds": 10, "window": 5}
+    assert candidate == shipped
