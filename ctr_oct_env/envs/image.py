@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import cv2
 import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.envs.base import CTROCTEnv
+from ctr_oct_env.envs.coarse import area_resize
 from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.simulator import Measurement
 from ctr_oct_env.tasks import Errors, PositioningTask
@@ -40,7 +40,7 @@ def image_observation(
     frame: np.ndarray, target_px: np.ndarray, s: int, mark: np.ndarray | None = None
 ) -> np.ndarray:
     """The ``CTROCT-Image-v1`` observation of one full B-scan (uint8, (3, s, s))."""
-    coarse = cv2.resize(frame, (s, s), interpolation=cv2.INTER_AREA)
+    coarse = area_resize(frame, s)
     mark = target_mark(target_px, frame.shape, s) if mark is None else mark
     return np.stack([coarse, mark, fine_crop(frame, target_px, s)])
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import gymnasium as gym
 import numpy as np
 
 from ctr_oct_env.envs.base3d import CTROCT3DEnv
+from ctr_oct_env.envs.coarse import area_resize
 from ctr_oct_env.envs.config import EnvConfig
 from ctr_oct_env.envs.image import TARGET_MARK_SIGMA_PX
 from ctr_oct_env.simulator import Measurement
@@ -96,8 +96,7 @@ def image3d_observation(m: Measurement | CScan, target: np.ndarray, shape: tuple
     """The ``CTROCT3D-Image`` observation (n_slices + 3, s, s) uint8 of one iteration's
     C-scan ``m`` (its stack, window and offsets); with ``cue`` (-v2) one more channel,
     :func:`out_of_plane_cue`."""
-    slices = [cv2.resize(np.ascontiguousarray(k), (s, s), interpolation=cv2.INTER_AREA)
-              for k in m.stack]
+    slices = [area_resize(k, s) for k in m.stack]
     views = [np.stack(slices), scan_views(m.roi, m.offsets_m, target, shape, half_depth_m, s)]
     if cue:
         views.append(out_of_plane_cue(float(target[2]) - slab_centre_m(m.offsets_m), s))
