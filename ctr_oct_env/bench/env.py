@@ -67,7 +67,7 @@ def _vector(env_id: str, mode: str, n: int, steps: int, warmup: int) -> float:
 
 
 PROFILE_N = 16
-STAGES = ("physics", "draws", "images", "tracking", "bookkeeping")
+STAGES = ("physics", "draws", "images", "tracking")  # BatchSimulator.timings
 
 
 def _profile(env_id: str, steps: int, warmup: int) -> dict[str, float]:
@@ -167,14 +167,14 @@ def publish(f: dict[str, float]) -> dict[str, str]:
         f"native N = 16 / CartPole-v1 native N = 16 ({f['CartPole-v1/native/16']:,.0f} /s)",
         f"single / Pendulum-v1 single ({f['Pendulum-v1/single/1']:,.0f} /s)",
     )
-    parts = ("physics", "draws", "images", "tracking", "bookkeeping", "resets", "env_layer")
+    parts = (*STAGES, "resets", "env_layer")
     profile = [
         [f"`{env_id}`", *(f"{f[f'{env_id}/profile/{s}_ms']:.3f}" for s in parts),
          f"{f[f'{env_id}/profile/total_ms']:.3f}"]
         for env_id in ENV_IDS[:2]
     ]  # fmt: skip
     profile_header = ("env", "stages, kinematics (numba)", "frame draws", "B-scan regions (numba)",
-                      "NCC tracking (OpenCV)", "measurements", "resets", "env layer (Python)",
+                      "NCC tracking (OpenCV), measurement records", "resets", "env layer (Python)",
                       "total")  # fmt: skip
     body = "Steps/s, aggregate over the envs of a vector env:\n\n" + table
     body += "\nRatios to Gymnasium's references measured in the same run:\n\n"
