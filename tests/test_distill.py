@@ -169,10 +169,11 @@ def test_the_plane_pixel_recipe_distills_from_the_finisher_at_its_own_tolerance(
     assert [r["driver"] for r in rounds] == ["teacher", "student"]
 
 
-def test_the_windowed_candidate_differs_from_the_shipped_pixel_recipe_in_its_schedule_only(
+def test_the_windowed_recipe_differs_from_the_shipped_pixel_recipe_in_its_schedule_only(
         ) -> None:
-    """configs/agents/sac_image_window.yaml: sac_image.yaml with ten rounds fitted over the
-    latest five, so that a comparison of the two measures the DAgger schedule alone."""
+    """configs/agents/sac_image_window.yaml (the pixels benchmark's): sac_image.yaml with ten
+    rounds fitted over the latest five, so that a comparison of the two measures the DAgger
+    schedule alone."""
     from ctr_oct_env.agents.config import load_config
 
     root = Path(__file__).resolve().parents[1] / "configs" / "agents"

@@ -1,8 +1,8 @@
-# A candidate for the pixel agent's recipe, not shipped: configs/agents/sac_image.yaml with a
-# longer DAgger schedule, ten rounds, each fit over the latest five rounds' pairs (agents/distill.py,
-# window), the actor warm across rounds. It is one run for what the shipped model took two chained
-# runs of sac_image.yaml to learn; compared with it on validation seeds (docs/agents.md), its
-# across-seed benchmark not yet run. About twice a sac_image.yaml run's time.
+# The pixel agent's one-run recipe, what `ctr-oct benchmark --spec pixels` trains: configs/agents/
+# sac_image.yaml with a longer DAgger schedule, ten rounds, each fit over the latest five rounds'
+# pairs (agents/distill.py, window), the actor warm across rounds. One run for what the shipped
+# model took two chained runs of sac_image.yaml to learn; chosen over single sac_image.yaml runs
+# on validation seeds (docs/agents.md). About twice a sac_image.yaml run's time.
 # ctr-oct train --algo sac --env CTROCT-Image-v1 --config configs/agents/sac_image_window.yaml
 CTROCT-Image-v1:
   n_envs: 1
